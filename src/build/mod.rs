@@ -1,0 +1,1 @@
+//! MDP file to policy library: what `fechner build` runs.

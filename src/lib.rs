@@ -1,0 +1,28 @@
+//! fechner: reinforcement learning with adaptive temporal discounting.
+//!
+//! Every policy of a *policy library* is evaluated offline for a spectrum of
+//! discount factors. Read as a Laplace transform, that spectrum gives each state
+//! a log-compressed *timeline* of expected future reward, from which the value
+//! under any discount function is one weighted sum. Online, a caller sends
+//! `state + discount spec` and gets back the policy of largest value and its
+//! action; the spec may change on every call.
+//!
+//! # Layout
+//!
+//! - [`maths`]: the mathematics, pure (slices in, `Result` out; no I/O):
+//!   - [`maths::special`]: log-gamma, Poisson tails, exponential integral.
+//!   - [`maths::discount`]: discount specs (§3 of the contract), validated and shiftable.
+//!   - [`maths::weights`]: Post-k weights `F_k(τ) = E[f(τ/U)]`, `U ~ Gamma(k, k)`.
+//!   - [`maths::mdp`]: MDPs, gridworld and general form, parsed and validated.
+//!   - [`maths::policy`]: policies (`goals`, `optimal:γ,…`, `explicit`).
+//!   - [`maths::evaluate`]: exact timelines `g(τ)` and Laplace samples `V_γ`.
+//!   - [`maths::decide`]: values of a library's policies and the decision.
+//! - [`library`]: the `fechner.library/v1` file format: read, validate, write.
+//! - [`build`]: MDP file to library (what `fechner build` runs).
+//! - [`server`]: the HTTP/JSON decision service (`fechner serve`).
+#![warn(missing_docs)]
+
+pub mod build;
+pub mod library;
+pub mod maths;
+pub mod server;

@@ -1,0 +1,64 @@
+//! The mathematics of the method: pure functions and validated types, no I/O.
+
+pub mod decide;
+pub mod discount;
+pub mod evaluate;
+pub mod mdp;
+pub mod policy;
+pub mod special;
+pub mod weights;
+
+/// Tie tolerance of §4: values within `TIE_RELATIVE · (1 + |largest|)` of the
+/// largest are tied, and the lowest index wins.
+pub const TIE_RELATIVE: f64 = 1e-9;
+
+/// Index of the largest value among `candidates` (index, value) with the tie
+/// rule of §4: values within `TIE_RELATIVE · (1 + |largest|)` of the largest
+/// are tied and the lowest index wins. `None` when there are no candidates.
+pub fn argmax_with_ties(candidates: impl Iterator<Item = (usize, f64)> + Clone) -> Option<usize> {
+    let largest = candidates
+        .clone()
+        .map(|(_, v)| v)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if largest == f64::NEG_INFINITY {
+        return None;
+    }
+    let slack = TIE_RELATIVE * (1.0 + largest.abs());
+    candidates
+        .filter(|&(_, v)| v >= largest - slack)
+        .map(|(i, _)| i)
+        .min()
+}
+
+/// Why an input (a discount spec, a `k`, an MDP file, a policy) was refused:
+/// where, as a JSON path such as `discount.terms[1].discount.rate` or
+/// `transitions["3"].left[0]`, and what to fix.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InputError {
+    /// JSON path of the offending field (may be empty for the whole document).
+    pub path: String,
+    /// What is wrong and what would be accepted; short and lowercase.
+    pub message: String,
+}
+
+impl InputError {
+    /// An error at `path` saying `message`.
+    pub fn new(path: impl Into<String>, message: impl Into<String>) -> Self {
+        InputError {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+}
+
+impl std::fmt::Display for InputError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.path.is_empty() {
+            write!(f, "{}", self.message)
+        } else {
+            write!(f, "{}: {}", self.path, self.message)
+        }
+    }
+}
+
+impl std::error::Error for InputError {}

@@ -1,0 +1,102 @@
+//! Policies a library is built with (contract §4): `goals`, `optimal:γ,…`
+//! and `explicit`.
+
+use super::InputError;
+
+/// What a policy does in one state.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// The policy takes no action here: the episode ends for it.
+    None,
+    /// Always this action (an index into the MDP's actions).
+    Det(usize),
+    /// A distribution over action indices: `(action, probability)`, each
+    /// probability > 0, summing to 1 within 1e-6, actions distinct and sorted.
+    Stochastic(Vec<(usize, f64)>),
+}
+
+impl Action {
+    /// Whether the policy acts here.
+    pub fn acts(&self) -> bool {
+        !matches!(self, Action::None)
+    }
+
+    /// The most probable action (lowest index on a tie), `None` where the
+    /// policy takes no action.
+    pub fn most_probable(&self) -> Option<usize> {
+        match self {
+            Action::None => None,
+            Action::Det(a) => Some(*a),
+            Action::Stochastic(dist) => {
+                let mut best: Option<(usize, f64)> = None;
+                for &(a, p) in dist {
+                    match best {
+                        Some((ba, bp)) if p < bp || (p == bp && a > ba) => {}
+                        _ => best = Some((a, p)),
+                    }
+                }
+                best.map(|(a, _)| a)
+            }
+        }
+    }
+}
+
+/// A named policy: one [`Action`] per state, in the MDP's state order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Policy {
+    /// Unique name within a library.
+    pub name: String,
+    /// One entry per state.
+    pub actions: Vec<Action>,
+}
+
+/// Which policies `fechner build` makes (`--policies`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum PolicySpec {
+    /// One goal-reaching policy per reward key of a gridworld.
+    Goals,
+    /// The optimal policy of the MDP's own rewards for each γ, with γ as written.
+    Optimal(Vec<(String, f64)>),
+    /// The MDP file's own `policies`.
+    Explicit,
+}
+
+impl PolicySpec {
+    /// Parses `goals`, `explicit` or `optimal:0.5,0.9,0.99`.
+    ///
+    /// # Errors
+    /// An unknown word, an empty list, or a γ outside (0, 1).
+    pub fn parse(text: &str) -> Result<PolicySpec, InputError> {
+        let text = text.trim();
+        match text {
+            "goals" => return Ok(PolicySpec::Goals),
+            "explicit" => return Ok(PolicySpec::Explicit),
+            _ => {}
+        }
+        let Some(list) = text.strip_prefix("optimal:") else {
+            return Err(InputError::new(
+                "--policies",
+                format!("unknown policy set {text:?}: use goals, explicit or optimal:0.5,0.9,0.99"),
+            ));
+        };
+        let mut out = Vec::new();
+        for item in list.split(',') {
+            let item = item.trim();
+            let gamma: f64 = item.parse().map_err(|_| {
+                InputError::new("--policies", format!("{item:?} is not a number: optimal:γ,… takes discount factors in (0, 1)"))
+            })?;
+            if !(gamma > 0.0 && gamma < 1.0) {
+                return Err(InputError::new(
+                    "--policies",
+                    format!("γ = {item} is outside (0, 1)"),
+                ));
+            }
+            let name = format!("optimal@{item}");
+            if out.iter().any(|(n, _)| *n == name) {
+                return Err(InputError::new("--policies", format!("γ = {item} is listed twice")));
+            }
+            out.push((name, gamma));
+        }
+        Ok(PolicySpec::Optimal(out))
+    }
+}

@@ -1,0 +1,1 @@
+//! The HTTP/JSON decision service (contract §7).
