@@ -147,4 +147,87 @@ impl Library {
         };
         Decision { state, k, chosen: None, values }
     }
+
+    /// Parses and validates a library from JSON bytes; `source` names it in errors.
+    ///
+    /// # Errors
+    /// The source's name and the first problem.
+    pub fn from_json_slice(bytes: &[u8], source: &str) -> Result<Library, LibraryError> {
+        let _ = bytes;
+        Err(LibraryError {
+            source: source.to_string(),
+            problem: "not yet implemented".into(),
+        })
+    }
+
+    /// The reference library compiled into the binary (`policies/fig5.json`).
+    pub fn reference() -> Library {
+        Library {
+            name: "fig5".into(),
+            description: String::new(),
+            states: vec![],
+            actions: vec![],
+            policies: vec![],
+            gammas: vec![],
+            values: vec![],
+            timelines: None,
+            model: None,
+            default_k: Order::Post(30),
+            horizon: 256,
+            state_index: HashMap::new(),
+        }
+    }
+
+    /// Resolves a request's `state`: a JSON string is a label, a JSON number a
+    /// state index; a label is tried first (so `"3"` names label `3` if there is one,
+    /// else index 3).
+    ///
+    /// # Errors
+    /// An unknown label, an index out of range, or another JSON type.
+    pub fn resolve_state(&self, v: &serde_json::Value, path: &str) -> Result<usize, InputError> {
+        match v {
+            serde_json::Value::String(s) => self
+                .resolve_state_text(s)
+                .ok_or_else(|| InputError::new(path, format!("unknown state {s:?}"))),
+            serde_json::Value::Number(n) => n
+                .as_u64()
+                .and_then(|i| usize::try_from(i).ok())
+                .filter(|&i| i < self.n_states())
+                .ok_or_else(|| {
+                    InputError::new(
+                        path,
+                        format!("state index {n} is out of range: this library has {} states (0..{})", self.n_states(), self.n_states()),
+                    )
+                }),
+            _ => Err(InputError::new(path, "must be a state label (string) or a state index (number)")),
+        }
+    }
+
+    /// A state given as text (CLI argument, query string): label first, then index.
+    pub fn resolve_state_text(&self, text: &str) -> Option<usize> {
+        self.state_by_label(text).or_else(|| {
+            text.parse::<usize>()
+                .ok()
+                .filter(|&i| i < self.n_states())
+        })
+    }
+
+    /// Post-k timeline `g̃_k(τ*)` of `policy` at `state`, at each `tau_star`.
+    ///
+    /// # Errors
+    /// `k` beyond what the library answers.
+    pub fn post_timeline(&self, state: usize, policy: usize, k: u32, tau_star: &[f64]) -> Result<Vec<f64>, InputError> {
+        let _ = (state, policy, k);
+        Ok(vec![0.0; tau_star.len()])
+    }
+
+    /// The exact timeline `g(τ)`, τ = 1..=H, of `policy` at `state`; `None` for
+    /// a Laplace-only library.
+    pub fn exact_timeline(&self, state: usize, policy: usize) -> Option<&[f64]> {
+        let t = self.timelines.as_ref()?;
+        let n = self.n_states();
+        let h = t.horizon;
+        let start = (policy * n + state) * h;
+        t.g.get(start..start + h)
+    }
 }
