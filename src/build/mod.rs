@@ -1,1 +1,172 @@
 //! MDP file to policy library: what `fechner build` runs.
+//!
+//! Data flows one way: MDP document → [`Mdp`] → policies → exact timelines and
+//! Laplace samples ([`evaluate`]) → [`Library`].
+
+use crate::library::{Library, Timelines};
+use crate::maths::discount::Order;
+use crate::maths::evaluate::{default_gammas, evaluate, PolicyEvaluation};
+use crate::maths::mdp::Mdp;
+use crate::maths::policy::{default_spec, make_policies, PolicySpec};
+use crate::maths::InputError;
+use serde_json::Value;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// Default number of discount factors (`--gammas`).
+pub const DEFAULT_GAMMAS: usize = 64;
+/// Default timeline horizon H (`--horizon`).
+pub const DEFAULT_HORIZON: usize = 256;
+/// Most discount factors a build may use.
+pub const MAX_GAMMAS: usize = 512;
+
+/// How to build a library.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BuildOptions {
+    /// Which policies; `None` takes the MDP's default (goals for a gridworld,
+    /// the file's own policies otherwise).
+    pub policies: Option<PolicySpec>,
+    /// Number of discount factors, σ = −ln γ log-spaced over [1/(4H), 4].
+    pub gammas: usize,
+    /// Timeline horizon H.
+    pub horizon: usize,
+    /// The library's default k.
+    pub k: Order,
+    /// Whether to store exact timelines (`false`: a Laplace-only library).
+    pub timelines: bool,
+    /// Worker threads for evaluating policies (0: one per core).
+    pub threads: usize,
+}
+
+impl Default for BuildOptions {
+    fn default() -> Self {
+        BuildOptions {
+            policies: None,
+            gammas: DEFAULT_GAMMAS,
+            horizon: DEFAULT_HORIZON,
+            k: Order::Post(30),
+            timelines: true,
+            threads: 0,
+        }
+    }
+}
+
+/// Builds a library from an MDP document. `progress(done, total)` is called
+/// after each policy is evaluated. `name` is used where the MDP has none.
+///
+/// # Errors
+/// An invalid MDP, an unusable policy set, or out-of-range options.
+pub fn build(
+    doc: &Value,
+    name: &str,
+    opts: &BuildOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Library, InputError> {
+    if opts.gammas == 0 || opts.gammas > MAX_GAMMAS {
+        return Err(InputError::new(
+            "--gammas",
+            format!("must be in 1..={MAX_GAMMAS}, got {}", opts.gammas),
+        ));
+    }
+    if opts.horizon == 0 || opts.horizon > crate::library::MAX_HORIZON {
+        return Err(InputError::new(
+            "--horizon",
+            format!(
+                "must be in 1..={}, got {}",
+                crate::library::MAX_HORIZON,
+                opts.horizon
+            ),
+        ));
+    }
+    if !opts.timelines && opts.k == Order::Exact {
+        return Err(InputError::new(
+            "--k",
+            "\"exact\" needs exact timelines: drop --no-timelines or give an integer k",
+        ));
+    }
+    let mdp = Mdp::from_json(doc)?;
+    let spec = match &opts.policies {
+        Some(s) => s.clone(),
+        None => default_spec(&mdp)?,
+    };
+    let policies = make_policies(&mdp, &spec)?;
+    if policies.is_empty() {
+        return Err(InputError::new("--policies", "the policy set is empty"));
+    }
+    let gammas = default_gammas(opts.gammas, opts.horizon);
+    let evaluations = evaluate_all(&mdp, &policies, &gammas, opts, progress);
+
+    let (n, h, m) = (mdp.n_states(), opts.horizon, gammas.len());
+    let mut values = Vec::with_capacity(policies.len() * n * m);
+    let mut g = Vec::with_capacity(if opts.timelines { policies.len() * n * h } else { 0 });
+    for e in evaluations {
+        values.extend_from_slice(&e.values);
+        if let Some(t) = e.timelines {
+            g.extend_from_slice(&t);
+        }
+    }
+    let name = if mdp.name.is_empty() {
+        name.to_string()
+    } else {
+        mdp.name.clone()
+    };
+    let description = doc
+        .get("description")
+        .and_then(Value::as_str)
+        .unwrap_or_default()
+        .to_string();
+    Library::from_parts(
+        name,
+        description,
+        mdp.states.clone(),
+        mdp.actions.clone(),
+        policies,
+        gammas,
+        values,
+        opts.timelines.then_some(Timelines { horizon: h, g }),
+        Some(doc.clone()),
+        opts.k,
+        h,
+    )
+}
+
+/// Evaluates every policy, spreading them over worker threads.
+fn evaluate_all(
+    mdp: &Mdp,
+    policies: &[crate::maths::policy::Policy],
+    gammas: &[f64],
+    opts: &BuildOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Vec<PolicyEvaluation> {
+    let threads = match opts.threads {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        t => t,
+    }
+    .clamp(1, policies.len().max(1));
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let slots: Mutex<Vec<Option<PolicyEvaluation>>> = Mutex::new(vec![None; policies.len()]);
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(policy) = policies.get(i) else { break };
+                let e = evaluate(mdp, policy, gammas, opts.horizon, opts.timelines);
+                if let Ok(mut s) = slots.lock() {
+                    s[i] = Some(e);
+                }
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, policies.len());
+            });
+        }
+    });
+    let slots = slots.into_inner().unwrap_or_else(|poison| poison.into_inner());
+    slots
+        .into_iter()
+        .map(|e| {
+            e.unwrap_or_else(|| PolicyEvaluation {
+                timelines: None,
+                values: Vec::new(),
+            })
+        })
+        .collect()
+}

@@ -2,13 +2,29 @@
 //! load with validation, save; and the in-memory [`Library`] the server and
 //! `fechner decide` answer from.
 
+mod file;
+mod flat;
+
+pub use flat::{Flat3, Nested};
+
 use crate::maths::discount::{Discount, Order};
-use crate::maths::mdp::Mdp;
-use crate::maths::policy::Policy;
+use crate::maths::mdp::{Mdp, PROBABILITY_SUM_TOLERANCE};
+use crate::maths::policy::{Action, Policy};
 use crate::maths::InputError;
+use serde::ser::{SerializeMap, Serializer};
+use serde::Serialize;
+use serde_json::{json, Map, Value};
 use std::collections::HashMap;
 use std::fmt;
+use std::io::Write;
 use std::path::Path;
+
+/// `defaults.k` when a file gives none.
+pub const DEFAULT_K: Order = Order::Post(30);
+/// Timeline range of a Laplace-only library when `defaults.horizon` is absent.
+pub const DEFAULT_LAPLACE_HORIZON: usize = 1024;
+/// Largest timeline range H a library may have.
+pub const MAX_HORIZON: usize = 1 << 20;
 
 /// The format tag of library files.
 pub const FORMAT: &str = "fechner.library/v1";
@@ -117,35 +133,18 @@ impl Library {
         crate::maths::discount::MAX_K
     }
 
-    /// Loads and validates a library file (encoding chosen by extension).
+    /// Loads and validates a library file. The encoding is chosen by the
+    /// extension: `.json` (any other extension is read as JSON too).
     ///
     /// # Errors
     /// The file's name and the first problem.
     pub fn load(path: &Path) -> Result<Library, LibraryError> {
-        Err(LibraryError {
-            source: path.display().to_string(),
-            problem: "not yet implemented".into(),
-        })
-    }
-
-    /// The weight vector of `(discount, k)` on this library: `F_k(τ)`, τ = 1..=H
-    /// for an exact library.
-    ///
-    /// # Errors
-    /// `k` beyond what the library answers.
-    pub fn weights(&self, discount: &Discount, k: Order) -> Result<Vec<f64>, InputError> {
-        Ok(crate::maths::weights::weights(discount, k, self.horizon))
-    }
-
-    /// The decision at `state` with weights from [`Library::weights`] for
-    /// `k`, over `subset` (policy indices, in library order) or all policies.
-    pub fn decide(&self, state: usize, k: Order, weights: &[f64], subset: Option<&[usize]>) -> Decision {
-        let _ = weights;
-        let values = match subset {
-            Some(s) => s.iter().map(|&p| (p, 0.0)).collect(),
-            None => (0..self.policies.len()).map(|p| (p, 0.0)).collect(),
-        };
-        Decision { state, k, chosen: None, values }
+        let source = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|e| LibraryError {
+            source: source.clone(),
+            problem: format!("cannot read: {e}"),
+        })?;
+        Library::from_json_slice(&bytes, &source)
     }
 
     /// Parses and validates a library from JSON bytes; `source` names it in errors.
@@ -153,72 +152,426 @@ impl Library {
     /// # Errors
     /// The source's name and the first problem.
     pub fn from_json_slice(bytes: &[u8], source: &str) -> Result<Library, LibraryError> {
-        let _ = bytes;
-        Err(LibraryError {
+        let fail = |problem: String| LibraryError {
             source: source.to_string(),
-            problem: "not yet implemented".into(),
+            problem,
+        };
+        let raw: file::RawLibrary =
+            serde_json::from_slice(bytes).map_err(|e| fail(format!("not a valid library document: {e}")))?;
+        Library::from_raw(raw).map_err(|e| fail(e.to_string()))
+    }
+
+    fn from_raw(raw: file::RawLibrary) -> Result<Library, InputError> {
+        if raw.format != FORMAT {
+            return Err(InputError::new(
+                "format",
+                format!("must be {FORMAT:?}, got {:?}", raw.format),
+            ));
+        }
+        let n = raw.states.len();
+        if n == 0 {
+            return Err(InputError::new("states", "must list at least one state"));
+        }
+        let mut state_index = HashMap::with_capacity(n);
+        for (i, label) in raw.states.iter().enumerate() {
+            if state_index.insert(label.clone(), i).is_some() {
+                return Err(InputError::new(
+                    format!("states[{i}]"),
+                    format!("duplicate state label {label:?}"),
+                ));
+            }
+        }
+        let n_actions = raw.actions.len();
+        if n_actions == 0 {
+            return Err(InputError::new("actions", "must list at least one action"));
+        }
+        for (i, a) in raw.actions.iter().enumerate() {
+            if raw.actions[..i].contains(a) {
+                return Err(InputError::new(
+                    format!("actions[{i}]"),
+                    format!("duplicate action name {a:?}"),
+                ));
+            }
+        }
+        if raw.policies.is_empty() {
+            return Err(InputError::new("policies", "must list at least one policy"));
+        }
+        let mut policies = Vec::with_capacity(raw.policies.len());
+        for (i, rp) in raw.policies.into_iter().enumerate() {
+            if policies.iter().any(|p: &Policy| p.name == rp.name) {
+                return Err(InputError::new(
+                    format!("policies[{i}].name"),
+                    format!("duplicate policy name {:?}", rp.name),
+                ));
+            }
+            if rp.actions.len() != n {
+                return Err(InputError::new(
+                    format!("policies[{i}].actions"),
+                    format!("has {} entries, expected one per state ({n})", rp.actions.len()),
+                ));
+            }
+            let actions = rp
+                .actions
+                .iter()
+                .enumerate()
+                .map(|(s, v)| parse_action(v, n_actions, &format!("policies[{i}].actions[{s}]")))
+                .collect::<Result<Vec<_>, _>>()?;
+            policies.push(Policy {
+                name: rp.name,
+                actions,
+            });
+        }
+        let p = policies.len();
+        let m = raw.gammas.len();
+        if m == 0 {
+            return Err(InputError::new("gammas", "must list at least one discount factor"));
+        }
+        for (j, &g) in raw.gammas.iter().enumerate() {
+            if !(g > 0.0 && g < 1.0) {
+                return Err(InputError::new(
+                    format!("gammas[{j}]"),
+                    format!("must be in (0, 1), got {g}"),
+                ));
+            }
+            if j > 0 && g <= raw.gammas[j - 1] {
+                return Err(InputError::new(
+                    format!("gammas[{j}]"),
+                    "discount factors must be strictly increasing",
+                ));
+            }
+        }
+        check_shape("values", &raw.values, [p, n, m], "[policy][state][gamma]")?;
+        let timelines = match raw.timelines {
+            None => None,
+            Some(t) => {
+                if t.horizon == 0 || t.horizon > MAX_HORIZON {
+                    return Err(InputError::new(
+                        "timelines.horizon",
+                        format!("must be in 1..={MAX_HORIZON}, got {}", t.horizon),
+                    ));
+                }
+                check_shape("timelines.g", &t.g, [p, n, t.horizon], "[policy][state][tau]")?;
+                Some(Timelines {
+                    horizon: t.horizon,
+                    g: t.g.data,
+                })
+            }
+        };
+        let model = match raw.model {
+            None => None,
+            Some(document) => {
+                let mdp = Mdp::from_json(&document).map_err(|e| {
+                    InputError::new(join_path("model", &e.path), e.message)
+                })?;
+                if mdp.states != raw.states {
+                    return Err(InputError::new(
+                        "model",
+                        "the model's states differ from the library's states (labels and order must match)",
+                    ));
+                }
+                if mdp.actions != raw.actions {
+                    return Err(InputError::new(
+                        "model",
+                        "the model's actions differ from the library's actions",
+                    ));
+                }
+                Some(Model { document, mdp })
+            }
+        };
+        let defaults = raw.defaults.unwrap_or(file::RawDefaults {
+            k: None,
+            horizon: None,
+        });
+        let default_k = match &defaults.k {
+            None => DEFAULT_K,
+            Some(v) => Order::from_json(v, "defaults.k")?,
+        };
+        let horizon = match (&timelines, defaults.horizon) {
+            (Some(t), Some(h)) if h != t.horizon => {
+                return Err(InputError::new(
+                    "defaults.horizon",
+                    format!("is {h} but the timelines hold {} steps", t.horizon),
+                ))
+            }
+            (Some(t), _) => t.horizon,
+            (None, Some(h)) if h == 0 || h > MAX_HORIZON => {
+                return Err(InputError::new(
+                    "defaults.horizon",
+                    format!("must be in 1..={MAX_HORIZON}, got {h}"),
+                ))
+            }
+            (None, h) => h.unwrap_or(DEFAULT_LAPLACE_HORIZON),
+        };
+        if timelines.is_none() && default_k == Order::Exact {
+            return Err(InputError::new(
+                "defaults.k",
+                "\"exact\" needs exact timelines; this library is Laplace-only",
+            ));
+        }
+        Ok(Library {
+            name: raw.name.unwrap_or_default(),
+            description: raw.description.unwrap_or_default(),
+            states: raw.states,
+            actions: raw.actions,
+            policies,
+            gammas: raw.gammas,
+            values: raw.values.data,
+            timelines,
+            model,
+            default_k,
+            horizon,
+            state_index,
         })
+    }
+
+    /// Assembles a library from parts, validating it exactly as a file is.
+    ///
+    /// # Errors
+    /// The first problem, as for a file.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_parts(
+        name: String,
+        description: String,
+        states: Vec<String>,
+        actions: Vec<String>,
+        policies: Vec<Policy>,
+        gammas: Vec<f64>,
+        values: Vec<f64>,
+        timelines: Option<Timelines>,
+        model: Option<Value>,
+        default_k: Order,
+        horizon: usize,
+    ) -> Result<Library, InputError> {
+        let (p, n, m) = (policies.len(), states.len(), gammas.len());
+        let raw = file::RawLibrary {
+            format: FORMAT.to_string(),
+            name: Some(name),
+            description: Some(description),
+            actions,
+            policies: policies
+                .iter()
+                .map(|p| file::RawPolicy {
+                    name: p.name.clone(),
+                    actions: p.actions.iter().map(action_json).collect(),
+                })
+                .collect(),
+            values: Flat3 {
+                dims: [p, n, m],
+                data: values,
+            },
+            timelines: timelines.map(|t| file::RawTimelines {
+                horizon: t.horizon,
+                g: Flat3 {
+                    dims: [p, n, t.horizon],
+                    data: t.g,
+                },
+            }),
+            states,
+            gammas,
+            model,
+            defaults: Some(file::RawDefaults {
+                k: Some(default_k.to_json()),
+                horizon: Some(horizon),
+            }),
+        };
+        Library::from_raw(raw)
+    }
+
+    /// Writes the library as `fechner.library/v1` JSON.
+    ///
+    /// # Errors
+    /// Those of the writer.
+    pub fn write_json<W: Write>(&self, w: W) -> std::io::Result<()> {
+        let mut ser = serde_json::Serializer::new(w);
+        self.serialize(&mut ser).map_err(std::io::Error::other)
     }
 
     /// The reference library compiled into the binary (`policies/fig5.json`).
     pub fn reference() -> Library {
-        Library {
-            name: "fig5".into(),
-            description: String::new(),
-            states: vec![],
-            actions: vec![],
-            policies: vec![],
-            gammas: vec![],
-            values: vec![],
-            timelines: None,
-            model: None,
-            default_k: Order::Post(30),
-            horizon: 256,
-            state_index: HashMap::new(),
+        match Library::from_json_slice(REFERENCE_JSON.as_bytes(), "built-in policies/fig5.json") {
+            Ok(lib) => lib,
+            // The file is checked by a test; reaching this is a build defect.
+            Err(e) => panic!("the built-in reference library is invalid: {e}"),
         }
     }
 
     /// Resolves a request's `state`: a JSON string is a label, a JSON number a
-    /// state index; a label is tried first (so `"3"` names label `3` if there is one,
-    /// else index 3).
+    /// state index.
     ///
     /// # Errors
     /// An unknown label, an index out of range, or another JSON type.
-    pub fn resolve_state(&self, v: &serde_json::Value, path: &str) -> Result<usize, InputError> {
+    pub fn resolve_state(&self, v: &Value, path: &str) -> Result<usize, InputError> {
         match v {
-            serde_json::Value::String(s) => self
-                .resolve_state_text(s)
+            Value::String(s) => self
+                .state_by_label(s)
                 .ok_or_else(|| InputError::new(path, format!("unknown state {s:?}"))),
-            serde_json::Value::Number(n) => n
+            Value::Number(num) => num
                 .as_u64()
                 .and_then(|i| usize::try_from(i).ok())
                 .filter(|&i| i < self.n_states())
                 .ok_or_else(|| {
                     InputError::new(
                         path,
-                        format!("state index {n} is out of range: this library has {} states (0..{})", self.n_states(), self.n_states()),
+                        format!(
+                            "state index {num} is out of range: this library has {} states (0..={})",
+                            self.n_states(),
+                            self.n_states() - 1
+                        ),
                     )
                 }),
-            _ => Err(InputError::new(path, "must be a state label (string) or a state index (number)")),
+            _ => Err(InputError::new(
+                path,
+                "must be a state label (string) or a state index (integer)",
+            )),
         }
     }
 
     /// A state given as text (CLI argument, query string): label first, then index.
     pub fn resolve_state_text(&self, text: &str) -> Option<usize> {
-        self.state_by_label(text).or_else(|| {
-            text.parse::<usize>()
-                .ok()
-                .filter(|&i| i < self.n_states())
-        })
+        self.state_by_label(text)
+            .or_else(|| text.parse::<usize>().ok().filter(|&i| i < self.n_states()))
+    }
+
+    /// Checks that this library answers order `k`.
+    ///
+    /// # Errors
+    /// `"exact"` on a Laplace-only library, or `k` above [`Library::max_k`].
+    pub fn check_order(&self, k: Order) -> Result<(), InputError> {
+        match k {
+            Order::Exact if !self.is_exact() => Err(InputError::new(
+                "k",
+                "\"exact\" needs exact timelines; this library is Laplace-only: give an integer k",
+            )),
+            Order::Post(k) if k > self.max_k() => Err(InputError::new(
+                "k",
+                format!("k = {k} is above this library's max_k = {}", self.max_k()),
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// The weight vector of `(discount, k)` on this library: `F_k(τ)`, τ = 1..=H
+    /// for an exact library. It depends only on `(discount, k)`: cache it.
+    ///
+    /// # Errors
+    /// `k` not answered by this library (see [`Library::check_order`]).
+    pub fn weights(&self, discount: &Discount, k: Order) -> Result<Vec<f64>, InputError> {
+        self.check_order(k)?;
+        if !self.is_exact() {
+            return Err(InputError::new(
+                "library",
+                "decisions from Laplace-only libraries are not available in this version",
+            ));
+        }
+        Ok(crate::maths::weights::weights(discount, k, self.horizon))
+    }
+
+    /// The value of `policy` at `state` for weights from [`Library::weights`].
+    pub fn value(&self, state: usize, policy: usize, weights: &[f64]) -> f64 {
+        match self.exact_timeline(state, policy) {
+            Some(g) => g.iter().zip(weights).map(|(g, w)| g * w).sum(),
+            None => 0.0,
+        }
+    }
+
+    /// The decision at `state` with weights from [`Library::weights`] for
+    /// `k`, over `subset` (policy indices, in library order) or all policies.
+    pub fn decide(
+        &self,
+        state: usize,
+        k: Order,
+        weights: &[f64],
+        subset: Option<&[usize]>,
+    ) -> Decision {
+        let values: Vec<(usize, f64)> = match subset {
+            Some(s) => s.iter().map(|&p| (p, self.value(state, p, weights))).collect(),
+            None => (0..self.policies.len())
+                .map(|p| (p, self.value(state, p, weights)))
+                .collect(),
+        };
+        let acting = values
+            .iter()
+            .copied()
+            .filter(|&(p, _)| self.policies[p].actions[state].acts());
+        let chosen = crate::maths::argmax_with_ties(acting);
+        Decision {
+            state,
+            k,
+            chosen,
+            values,
+        }
+    }
+
+    /// The decision as the JSON object of contract §7.
+    pub fn decision_json(&self, d: &Decision) -> Value {
+        let mut out = Map::new();
+        out.insert("state".into(), json!(self.states[d.state]));
+        let chosen_value = d
+            .chosen
+            .and_then(|c| d.values.iter().find(|(p, _)| *p == c).map(|&(_, v)| v));
+        out.insert(
+            "policy".into(),
+            d.chosen
+                .map_or(Value::Null, |p| json!(self.policies[p].name)),
+        );
+        out.insert(
+            "action".into(),
+            d.chosen
+                .and_then(|p| self.policies[p].actions[d.state].most_probable())
+                .map_or(Value::Null, |a| json!(self.actions[a])),
+        );
+        out.insert("value".into(), chosen_value.map_or(Value::Null, |v| json!(v)));
+        out.insert("k".into(), d.k.to_json());
+        let values = d
+            .values
+            .iter()
+            .map(|&(p, v)| {
+                let action = &self.policies[p].actions[d.state];
+                let mut o = Map::new();
+                o.insert("policy".into(), json!(self.policies[p].name));
+                o.insert("value".into(), json!(v));
+                o.insert(
+                    "action".into(),
+                    action
+                        .most_probable()
+                        .map_or(Value::Null, |a| json!(self.actions[a])),
+                );
+                if let Action::Stochastic(dist) = action {
+                    let probs: Map<String, Value> = dist
+                        .iter()
+                        .map(|&(a, pr)| (self.actions[a].clone(), json!(pr)))
+                        .collect();
+                    o.insert("action_probs".into(), Value::Object(probs));
+                }
+                Value::Object(o)
+            })
+            .collect();
+        out.insert("values".into(), Value::Array(values));
+        Value::Object(out)
     }
 
     /// Post-k timeline `g̃_k(τ*)` of `policy` at `state`, at each `tau_star`.
     ///
     /// # Errors
-    /// `k` beyond what the library answers.
-    pub fn post_timeline(&self, state: usize, policy: usize, k: u32, tau_star: &[f64]) -> Result<Vec<f64>, InputError> {
-        let _ = (state, policy, k);
-        Ok(vec![0.0; tau_star.len()])
+    /// `k` beyond what the library answers, or a Laplace-only library.
+    pub fn post_timeline(
+        &self,
+        state: usize,
+        policy: usize,
+        k: u32,
+        tau_star: &[f64],
+    ) -> Result<Vec<f64>, InputError> {
+        self.check_order(Order::Post(k))?;
+        let Some(g) = self.exact_timeline(state, policy) else {
+            return Err(InputError::new(
+                "library",
+                "timelines of Laplace-only libraries are not available in this version",
+            ));
+        };
+        Ok(tau_star
+            .iter()
+            .map(|&t| crate::maths::weights::post_timeline(k, g, t))
+            .collect())
     }
 
     /// The exact timeline `g(τ)`, τ = 1..=H, of `policy` at `state`; `None` for
@@ -229,5 +582,164 @@ impl Library {
         let h = t.horizon;
         let start = (policy * n + state) * h;
         t.g.get(start..start + h)
+    }
+}
+
+/// The reference library's file, compiled in.
+pub const REFERENCE_JSON: &str = include_str!("../../policies/fig5.json");
+
+impl Serialize for Library {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let (p, n, m) = (self.policies.len(), self.n_states(), self.gammas.len());
+        let mut map = s.serialize_map(None)?;
+        map.serialize_entry("format", FORMAT)?;
+        map.serialize_entry("name", &self.name)?;
+        map.serialize_entry("description", &self.description)?;
+        map.serialize_entry("states", &self.states)?;
+        map.serialize_entry("actions", &self.actions)?;
+        let policies: Vec<Value> = self
+            .policies
+            .iter()
+            .map(|pol| {
+                json!({
+                    "name": pol.name,
+                    "actions": pol.actions.iter().map(action_json).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        map.serialize_entry("policies", &policies)?;
+        map.serialize_entry("gammas", &self.gammas)?;
+        map.serialize_entry(
+            "values",
+            &Nested {
+                dims: &[p, n, m],
+                data: &self.values,
+            },
+        )?;
+        if let Some(t) = &self.timelines {
+            map.serialize_entry(
+                "timelines",
+                &TimelinesOut {
+                    horizon: t.horizon,
+                    g: Nested {
+                        dims: &[p, n, t.horizon],
+                        data: &t.g,
+                    },
+                },
+            )?;
+        }
+        if let Some(model) = &self.model {
+            map.serialize_entry("model", &model.document)?;
+        }
+        let defaults = if self.is_exact() {
+            json!({"k": self.default_k.to_json()})
+        } else {
+            json!({"k": self.default_k.to_json(), "horizon": self.horizon})
+        };
+        map.serialize_entry("defaults", &defaults)?;
+        map.end()
+    }
+}
+
+#[derive(Serialize)]
+struct TimelinesOut<'a> {
+    horizon: usize,
+    g: Nested<'a>,
+}
+
+fn join_path(prefix: &str, path: &str) -> String {
+    if path.is_empty() {
+        prefix.to_string()
+    } else if path.starts_with('[') {
+        format!("{prefix}{path}")
+    } else {
+        format!("{prefix}.{path}")
+    }
+}
+
+fn check_shape(
+    field: &str,
+    array: &Flat3,
+    expected: [usize; 3],
+    layout: &str,
+) -> Result<(), InputError> {
+    if array.dims != expected {
+        return Err(InputError::new(
+            field,
+            format!(
+                "has shape {:?}, expected {:?} ({layout})",
+                array.dims, expected
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A policy's action in one state as stored in a library file.
+fn action_json(a: &Action) -> Value {
+    match a {
+        Action::None => Value::Null,
+        Action::Det(i) => json!(i),
+        Action::Stochastic(dist) => {
+            let m: Map<String, Value> = dist.iter().map(|&(i, p)| (i.to_string(), json!(p))).collect();
+            Value::Object(m)
+        }
+    }
+}
+
+fn parse_action(v: &Value, n_actions: usize, path: &str) -> Result<Action, InputError> {
+    let index = |v: &Value, path: &str| -> Result<usize, InputError> {
+        v.as_u64()
+            .and_then(|i| usize::try_from(i).ok())
+            .filter(|&i| i < n_actions)
+            .ok_or_else(|| {
+                InputError::new(
+                    path,
+                    format!("action index {v} is out of range 0..{n_actions}"),
+                )
+            })
+    };
+    match v {
+        Value::Null => Ok(Action::None),
+        Value::Number(_) => Ok(Action::Det(index(v, path)?)),
+        Value::Object(o) => {
+            let mut dist: Vec<(usize, f64)> = Vec::with_capacity(o.len());
+            for (key, p) in o {
+                let sub = format!("{path}[{key:?}]");
+                let a = key
+                    .parse::<usize>()
+                    .ok()
+                    .filter(|&i| i < n_actions)
+                    .ok_or_else(|| {
+                        InputError::new(&sub, format!("action index {key:?} is out of range 0..{n_actions}"))
+                    })?;
+                let p = p
+                    .as_f64()
+                    .filter(|p| p.is_finite() && *p >= 0.0 && *p <= 1.0 + PROBABILITY_SUM_TOLERANCE)
+                    .ok_or_else(|| InputError::new(&sub, "probability must be a number in [0, 1]"))?;
+                if dist.iter().any(|&(b, _)| b == a) {
+                    return Err(InputError::new(&sub, "action listed twice"));
+                }
+                if p > 0.0 {
+                    dist.push((a, p));
+                }
+            }
+            let total: f64 = dist.iter().map(|&(_, p)| p).sum();
+            if (total - 1.0).abs() > PROBABILITY_SUM_TOLERANCE {
+                return Err(InputError::new(
+                    path,
+                    format!("probabilities sum to {total}, not 1 (within {PROBABILITY_SUM_TOLERANCE})"),
+                ));
+            }
+            dist.sort_by_key(|&(a, _)| a);
+            Ok(match dist.as_slice() {
+                [(a, _)] => Action::Det(*a),
+                _ => Action::Stochastic(dist),
+            })
+        }
+        _ => Err(InputError::new(
+            path,
+            "must be null, an action index, or an object {\"index\": probability}",
+        )),
     }
 }

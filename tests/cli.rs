@@ -1,0 +1,230 @@
+//! The real `fechner` binary: `build` and `decide`, their output and every
+//! error path (exit status 2 for bad input, 1 for anything else).
+
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const DEMO_MDP: &str = r#"{"name": "demo", "gridworld": {"map": ["S....", ".#..A", "....B"], "rewards": {"A": 1.0, "B": 2.0}, "slip": 0.0, "step_reward": 0.0}}"#;
+
+/// Tolerance on values compared with the demo vectors (contract §8 for M ≤ 2).
+const VALUE_TOLERANCE: f64 = 1e-6 * 2.0 + 1e-9;
+
+fn fechner(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fechner"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write test file");
+    p
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn build_demo(dir: &Path) -> PathBuf {
+    let mdp = write(dir, "demo.mdp.json", DEMO_MDP);
+    let out = dir.join("demo.json");
+    let o = fechner(&[
+        "build",
+        mdp.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--horizon",
+        "64",
+    ]);
+    assert!(o.status.success(), "build failed: {}", stderr(&o));
+    out
+}
+
+/// `build` then `decide` reproduces the demo vectors' decisions at the start.
+#[test]
+fn build_and_decide_match_the_demo_vectors() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = build_demo(dir.path());
+    let vectors: Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/demo-gridworld.json")).unwrap(),
+    )
+    .unwrap();
+    let case = &vectors["cases"][0];
+    for d in case["decisions"].as_array().unwrap() {
+        let k = match &d["k"] {
+            Value::String(s) => s.clone(),
+            v => v.to_string(),
+        };
+        let o = fechner(&[
+            "decide",
+            lib.to_str().unwrap(),
+            d["state"].as_str().unwrap(),
+            "--discount",
+            &d["discount"].to_string(),
+            "--k",
+            &k,
+        ]);
+        assert!(o.status.success(), "decide failed: {}", stderr(&o));
+        let got: Value = serde_json::from_slice(&o.stdout).expect("stdout is the decision JSON alone");
+        assert_eq!(got["policy"], d["policy"], "{d}");
+        assert_eq!(got["state"], d["state"]);
+        for v in got["values"].as_array().unwrap() {
+            let name = v["policy"].as_str().unwrap();
+            let want = d["values"][name].as_f64().unwrap();
+            let have = v["value"].as_f64().unwrap();
+            assert!((want - have).abs() <= VALUE_TOLERANCE, "{name}: {have} vs {want} for {d}");
+        }
+    }
+}
+
+/// `decide` takes a state index where no label matches, and the library's default k.
+#[test]
+fn decide_by_index_and_default_k() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = build_demo(dir.path());
+    let o = fechner(&["decide", lib.to_str().unwrap(), "0", "--discount", r#"{"kind":"horizon","steps":6}"#]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let got: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(got["state"], json!("0,0"));
+    assert_eq!(got["k"], json!(30));
+    assert_eq!(got["policy"], json!("B"));
+    assert_eq!(got["action"], json!("down"));
+}
+
+/// A terminal state has no decision: policy and action are null.
+#[test]
+fn decide_in_a_terminal_state() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = build_demo(dir.path());
+    let o = fechner(&["decide", lib.to_str().unwrap(), "1,4", "--discount", r#"{"kind":"horizon","steps":6}"#, "--k", "exact"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let got: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(got["policy"], Value::Null);
+    assert_eq!(got["action"], Value::Null);
+    assert_eq!(got["value"], Value::Null);
+}
+
+/// A Laplace-only build writes values and no timelines.
+#[test]
+fn build_without_timelines() {
+    let dir = tempfile::tempdir().unwrap();
+    let mdp = write(dir.path(), "demo.mdp.json", DEMO_MDP);
+    let out = dir.path().join("lap.json");
+    let o = fechner(&["build", mdp.to_str().unwrap(), "-o", out.to_str().unwrap(), "--no-timelines", "--gammas", "16"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(doc.get("timelines").is_none());
+    assert_eq!(doc["gammas"].as_array().unwrap().len(), 16);
+    assert_eq!(doc["defaults"]["horizon"], json!(256));
+}
+
+/// Every input error of `build` exits with status 2 and names the problem.
+#[test]
+fn build_input_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let good = write(d, "good.json", DEMO_MDP);
+    let ragged = write(d, "ragged.json", r#"{"gridworld": {"map": ["S..", ".."], "rewards": {}}}"#);
+    let unknown_char = write(d, "char.json", r#"{"gridworld": {"map": ["S.X"], "rewards": {}}}"#);
+    let no_cell = write(d, "nocell.json", r#"{"gridworld": {"map": ["S.A"], "rewards": {"A": 1, "B": 2}}}"#);
+    let bad_probs = write(
+        d,
+        "probs.json",
+        r#"{"actions": ["go"], "transitions": {"0": {"go": [[0.5, "1", 1.0, true]]}}, "policies": {"p": {"0": "go"}}}"#,
+    );
+    let bad_policy = write(
+        d,
+        "policy.json",
+        r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}}, "policies": {"p": {"7": "go"}}}"#,
+    );
+    let no_policies = write(d, "nopol.json", r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}}}"#);
+    let not_json = write(d, "bad.json", "{ not json");
+    let out = d.join("out.json");
+    let out = out.to_str().unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["build", d.join("missing.json").to_str().unwrap(), "-o", out], "cannot read"),
+        (vec!["build", not_json.to_str().unwrap(), "-o", out], "not valid JSON"),
+        (vec!["build", ragged.to_str().unwrap(), "-o", out], "map"),
+        (vec!["build", unknown_char.to_str().unwrap(), "-o", out], "map"),
+        (vec!["build", no_cell.to_str().unwrap(), "-o", out], "B"),
+        (vec!["build", bad_probs.to_str().unwrap(), "-o", out], "sum"),
+        (vec!["build", bad_policy.to_str().unwrap(), "-o", out], "7"),
+        (vec!["build", no_policies.to_str().unwrap(), "-o", out], "--policies"),
+        (vec!["build", good.to_str().unwrap(), "-o", out, "--policies", "best"], "--policies"),
+        (vec!["build", good.to_str().unwrap(), "-o", out, "--policies", "optimal:1.5"], "(0, 1)"),
+        (vec!["build", good.to_str().unwrap(), "-o", out, "--policies", "explicit"], "polic"),
+        (vec!["build", good.to_str().unwrap(), "-o", out, "--gammas", "0"], "--gammas"),
+        (vec!["build", good.to_str().unwrap(), "-o", out, "--horizon", "0"], "--horizon"),
+        (vec!["build", good.to_str().unwrap(), "-o", out, "--k", "0"], "--k"),
+        (vec!["build", good.to_str().unwrap(), "-o", out, "--k", "exact", "--no-timelines"], "exact"),
+        (vec!["build", good.to_str().unwrap(), "-o", out, "--gammas", "many"], "invalid value"),
+    ];
+    for (args, needle) in cases {
+        let o = fechner(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{args:?}: stderr {:?} lacks {needle:?}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{args:?}");
+    }
+}
+
+/// A file that cannot be written is not an input error: exit status 1.
+#[test]
+fn build_output_error_exits_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = write(dir.path(), "good.json", DEMO_MDP);
+    let out = dir.path().join("no/such/dir/out.json");
+    let o = fechner(&["build", good.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("cannot create"));
+}
+
+/// Every input error of `decide` exits with status 2 and names the problem.
+#[test]
+fn decide_input_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = build_demo(dir.path());
+    let lib = lib.to_str().unwrap();
+    let corrupt = write(dir.path(), "corrupt.json", r#"{"format": "fechner.library/v1", "states": []}"#);
+    let horizon = r#"{"kind":"horizon","steps":6}"#;
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["decide", lib, "9,9", "--discount", horizon], "unknown state"),
+        (vec!["decide", lib, "99", "--discount", horizon], "unknown state"),
+        (vec!["decide", lib, "0,0", "--discount", "{"], "--discount"),
+        (vec!["decide", lib, "0,0", "--discount", r#"{"kind":"exponential","gamma":1.5}"#], "gamma"),
+        (vec!["decide", lib, "0,0", "--discount", r#"{"kind":"sideways"}"#], "kind"),
+        (vec!["decide", lib, "0,0", "--discount", horizon, "--k", "1001"], "--k"),
+        (vec!["decide", lib, "0,0", "--discount", horizon, "--k", "2.5"], "--k"),
+        (vec!["decide", corrupt.to_str().unwrap(), "0,0", "--discount", horizon], "corrupt.json"),
+        (vec!["decide", dir.path().join("none.json").to_str().unwrap(), "0,0", "--discount", horizon], "none.json"),
+        (vec!["decide", lib, "0,0"], "--discount"),
+    ];
+    for (args, needle) in cases {
+        let o = fechner(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{args:?}: stderr {:?} lacks {needle:?}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{args:?}");
+        assert!(o.stdout.is_empty(), "{args:?}: nothing on stdout");
+    }
+}
+
+/// A build that takes longer than the progress threshold reports progress
+/// on stderr (the threshold, 1 s by default, is lowered to 0 here so the test
+/// does not depend on the machine's speed); a quick one stays quiet.
+#[test]
+fn slow_build_reports_progress() {
+    let dir = tempfile::tempdir().unwrap();
+    let mdp = write(dir.path(), "demo.mdp.json", DEMO_MDP);
+    let out = dir.path().join("lib.json");
+    let o = Command::new(env!("CARGO_BIN_EXE_fechner"))
+        .args(["build", mdp.to_str().unwrap(), "-o", out.to_str().unwrap()])
+        .env("FECHNER_PROGRESS_AFTER_MS", "0")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("evaluated 2/2 policies"), "progress on stderr: {:?}", stderr(&o));
+    let quiet = fechner(&["build", mdp.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert!(quiet.status.success());
+    assert!(stderr(&quiet).is_empty(), "{:?}", stderr(&quiet));
+}

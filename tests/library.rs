@@ -1,0 +1,132 @@
+//! The `fechner.library/v1` format: written libraries read back identically,
+//! and invalid files are refused with the file's name and the first problem.
+
+use fechner::build::{build, BuildOptions};
+use fechner::library::Library;
+use fechner::maths::discount::{Discount, Order};
+use serde_json::{json, Value};
+
+fn demo_mdp() -> Value {
+    json!({"name": "demo", "gridworld": {"map": ["S....", ".#..A", "....B"], "rewards": {"A": 1.0, "B": 2.0}, "slip": 0.2, "step_reward": -0.05}})
+}
+
+fn demo_library() -> Library {
+    let opts = BuildOptions {
+        horizon: 64,
+        gammas: 8,
+        ..BuildOptions::default()
+    };
+    build(&demo_mdp(), "demo", &opts, &|_, _| {}).expect("demo builds")
+}
+
+fn to_value(lib: &Library) -> Value {
+    let mut bytes = Vec::new();
+    lib.write_json(&mut bytes).unwrap();
+    serde_json::from_slice(&bytes).unwrap()
+}
+
+/// A library written and read back is the same library.
+#[test]
+fn write_then_read_is_identity() {
+    let lib = demo_library();
+    let mut bytes = Vec::new();
+    lib.write_json(&mut bytes).unwrap();
+    let back = Library::from_json_slice(&bytes, "demo.json").unwrap();
+    assert_eq!(lib, back);
+    let doc: Value = serde_json::from_slice(&bytes).unwrap();
+    assert_eq!(doc["format"], json!("fechner.library/v1"));
+    assert_eq!(doc["timelines"]["horizon"], json!(64));
+    assert_eq!(doc["model"], demo_mdp());
+    assert_eq!(doc["policies"][0]["name"], json!("A"));
+}
+
+/// A Laplace-only library (values, no timelines) loads and keeps its horizon.
+#[test]
+fn laplace_only_library_loads() {
+    let mut doc = to_value(&demo_library());
+    doc.as_object_mut().unwrap().remove("timelines");
+    doc["defaults"] = json!({"k": 10, "horizon": 500});
+    let lib = Library::from_json_slice(doc.to_string().as_bytes(), "lap.json").unwrap();
+    assert!(!lib.is_exact());
+    assert_eq!(lib.horizon, 500);
+    assert_eq!(lib.default_k, Order::Post(10));
+    let exact = lib.check_order(Order::Exact).unwrap_err();
+    assert!(exact.message.contains("Laplace-only"), "{exact}");
+}
+
+/// Stochastic policies are stored as `{"index": probability}` and read back.
+#[test]
+fn stochastic_policy_actions_round_trip() {
+    let mut doc = to_value(&demo_library());
+    doc["policies"][0]["actions"][0] = json!({"1": 0.25, "3": 0.75});
+    let lib = Library::from_json_slice(doc.to_string().as_bytes(), "s.json").unwrap();
+    let again = to_value(&lib);
+    assert_eq!(again["policies"][0]["actions"][0], json!({"1": 0.25, "3": 0.75}));
+    let d = lib.decide(0, Order::Post(30), &lib.weights(&Discount::Horizon { steps: 10.0, deadline: None }, Order::Post(30)).unwrap(), None);
+    let j = lib.decision_json(&d);
+    assert_eq!(j["values"][0]["action"], json!("right"));
+    assert_eq!(j["values"][0]["action_probs"], json!({"down": 0.25, "right": 0.75}));
+}
+
+/// Every kind of invalid file is refused, naming the file and the problem.
+#[test]
+fn invalid_files_are_refused() {
+    let good = to_value(&demo_library());
+    let edit = |f: &dyn Fn(&mut Value)| {
+        let mut d = good.clone();
+        f(&mut d);
+        d.to_string()
+    };
+    let cases: Vec<(String, &str)> = vec![
+        ("{ not json".into(), "not a valid library document"),
+        (edit(&|d| d["format"] = json!("fechner.library/v0")), "format"),
+        (edit(&|d| d["states"][1] = json!("0,0")), "duplicate state label"),
+        (edit(&|d| d["actions"][1] = json!("up")), "duplicate action"),
+        (edit(&|d| d["policies"][1]["name"] = json!("A")), "duplicate policy name"),
+        (edit(&|d| d["policies"][0]["actions"][0] = json!(4)), "out of range"),
+        (edit(&|d| d["policies"][0]["actions"][0] = json!(-1)), "out of range"),
+        (edit(&|d| d["policies"][0]["actions"][0] = json!({"0": 0.5, "1": 0.4})), "sum"),
+        (edit(&|d| d["policies"][0]["actions"][0] = json!("up")), "policies[0].actions[0]"),
+        (edit(&|d| { d["policies"][0]["actions"].as_array_mut().unwrap().pop(); }), "one per state"),
+        (edit(&|d| d["gammas"][0] = json!(1.0)), "gammas[0]"),
+        (edit(&|d| d["gammas"][1] = json!(0.0001)), "strictly increasing"),
+        (edit(&|d| { d["values"][0][0].as_array_mut().unwrap().pop(); }), "ragged"),
+        (edit(&|d| { d["values"].as_array_mut().unwrap().pop(); }), "values"),
+        (edit(&|d| d["values"][0][0][0] = json!("x")), "values"),
+        (edit(&|d| d["values"][0][0][0] = json!(null)), "values"),
+        (edit(&|d| d["timelines"]["horizon"] = json!(63)), "timelines.g"),
+        (edit(&|d| d["timelines"]["horizon"] = json!(0)), "timelines.horizon"),
+        (edit(&|d| d["model"]["gridworld"]["map"][0] = json!("S...")), "model"),
+        (edit(&|d| d["model"]["gridworld"]["map"][0] = json!("S..A.")), "model"),
+        (edit(&|d| d["defaults"]["k"] = json!(0)), "defaults.k"),
+        (edit(&|d| d["defaults"]["k"] = json!(1001)), "defaults.k"),
+        (edit(&|d| d["extra"] = json!(1)), "unknown field"),
+        (edit(&|d| { d.as_object_mut().unwrap().remove("values"); }), "values"),
+        ("1e999".into(), "not a valid library document"),
+    ];
+    for (text, needle) in cases {
+        let err = Library::from_json_slice(text.as_bytes(), "bad-lib.json").unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.starts_with("bad-lib.json: "), "{msg}");
+        assert!(msg.contains(needle), "{msg:?} lacks {needle:?}");
+    }
+}
+
+/// Decision values are the weighted sums of the exact timeline.
+#[test]
+fn decision_values_are_weighted_sums() {
+    let lib = demo_library();
+    let spec = Discount::Hyperbolic { rate: 0.3, power: 1.0, deadline: None };
+    for k in [Order::Post(1), Order::Post(30), Order::Exact] {
+        let w = lib.weights(&spec, k).unwrap();
+        assert_eq!(w.len(), lib.horizon);
+        for s in 0..lib.n_states() {
+            let d = lib.decide(s, k, &w, None);
+            for &(p, v) in &d.values {
+                let g = lib.exact_timeline(s, p).unwrap();
+                let want: f64 = g.iter().zip(&w).map(|(g, w)| g * w).sum();
+                assert_eq!(v, want);
+            }
+        }
+    }
+}
