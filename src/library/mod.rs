@@ -139,12 +139,23 @@ impl Library {
 
     /// The decision at `state` with weights from [`Library::weights`] for
     /// `k`, over `subset` (policy indices, in library order) or all policies.
-    pub fn decide(&self, state: usize, k: Order, weights: &[f64], subset: Option<&[usize]>) -> Decision {
+    pub fn decide(
+        &self,
+        state: usize,
+        k: Order,
+        weights: &[f64],
+        subset: Option<&[usize]>,
+    ) -> Decision {
         let _ = weights;
         let values = match subset {
             Some(s) => s.iter().map(|&p| (p, 0.0)).collect(),
             None => (0..self.policies.len()).map(|p| (p, 0.0)).collect(),
         };
-        Decision { state, k, chosen: None, values }
+        Decision {
+            state,
+            k,
+            chosen: None,
+            values,
+        }
     }
 }
