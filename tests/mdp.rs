@@ -258,12 +258,21 @@ fn general_mdp_with_stochastic_policy_against_oracles() {
         policies[0].actions[0],
         Action::Stochastic(vec![(0, 0.2), (1, 0.5), (2, 0.3)])
     );
-    assert_eq!(policies[0].actions[2], Action::Stochastic(vec![(1, 0.75), (2, 0.25)]));
+    assert_eq!(
+        policies[0].actions[2],
+        Action::Stochastic(vec![(1, 0.75), (2, 0.25)])
+    );
     // A single action of probability 1 (zeros dropped) is deterministic; an
     // omitted state has no action.
     assert_eq!(
         policies[1].actions,
-        [Action::Det(1), Action::Det(1), Action::None, Action::None, Action::None]
+        [
+            Action::Det(1),
+            Action::Det(1),
+            Action::None,
+            Action::None,
+            Action::None
+        ]
     );
     let gammas = [0.3, 0.9, 0.99, 0.999, 1.0 - 1.0 / 4096.0];
     for p in &policies {
@@ -389,7 +398,12 @@ fn ties_go_to_the_lowest_action() {
     let p = &make_policies(&mdp, &PolicySpec::Goals).expect("goals")[0];
     assert_eq!(
         action_names(&mdp, p),
-        [Some("down".into()), Some("down".into()), Some("right".into()), None]
+        [
+            Some("down".into()),
+            Some("down".into()),
+            Some("right".into()),
+            None
+        ]
     );
     // Optimal: identical actions tie exactly; a margin below the tie
     // tolerance is a tie; a larger one is not.
@@ -402,7 +416,10 @@ fn ties_go_to_the_lowest_action() {
         }
     }));
     let p = &make_policies(&mdp, &PolicySpec::parse("optimal:0.9").expect("spec")).expect("opt")[0];
-    assert_eq!(p.actions[..3], [Action::Det(0), Action::Det(0), Action::Det(2)]);
+    assert_eq!(
+        p.actions[..3],
+        [Action::Det(0), Action::Det(0), Action::Det(2)]
+    );
 }
 
 #[test]
@@ -441,7 +458,11 @@ fn explicit_policies_in_a_gridworld() {
     // The entry for the terminal "0,2" is ignored.
     assert_eq!(
         p.actions,
-        [Action::Det(3), Action::Stochastic(vec![(2, 0.5), (3, 0.5)]), Action::None]
+        [
+            Action::Det(3),
+            Action::Stochastic(vec![(2, 0.5), (3, 0.5)]),
+            Action::None
+        ]
     );
     check_against_oracles(&mdp, p, &[0.5, 0.9, 0.999], 30);
 }
@@ -452,72 +473,351 @@ fn validation_errors_name_the_field() {
     let general = general_doc;
     type Edit = fn(&mut Value);
     let cases: Vec<(&str, Value, Edit, &str)> = vec![
-        ("ragged map", grid(), |d| d["gridworld"]["map"][1] = json!(".#"), "gridworld.map[1]"),
-        ("unknown character", grid(), |d| d["gridworld"]["map"][0] = json!("S.x"), "gridworld.map[0]"),
-        ("two starts", grid(), |d| d["gridworld"]["map"][1] = json!("S#A"), "gridworld.map[1]"),
-        ("long reward key", grid(), |d| d["gridworld"]["rewards"]["AB"] = json!(1), "gridworld.rewards.AB"),
-        ("reward key .", grid(), |d| d["gridworld"]["rewards"]["."] = json!(1), "gridworld.rewards[\".\"]"),
-        ("reward key #", grid(), |d| d["gridworld"]["rewards"]["#"] = json!(1), "gridworld.rewards[\"#\"]"),
-        ("reward key S", grid(), |d| d["gridworld"]["rewards"]["S"] = json!(1), "gridworld.rewards.S"),
-        ("reward key without cell", grid(), |d| d["gridworld"]["rewards"]["B"] = json!(2), "gridworld.rewards.B"),
-        ("reward not a number", grid(), |d| d["gridworld"]["rewards"]["A"] = json!(null), "gridworld.rewards.A"),
-        ("slip 1", grid(), |d| d["gridworld"]["slip"] = json!(1.0), "gridworld.slip"),
-        ("negative slip", grid(), |d| d["gridworld"]["slip"] = json!(-0.1), "gridworld.slip"),
-        ("step reward a string", grid(), |d| d["gridworld"]["step_reward"] = json!("1"), "gridworld.step_reward"),
-        ("empty map", grid(), |d| d["gridworld"]["map"] = json!([]), "gridworld.map"),
-        ("empty row", grid(), |d| d["gridworld"]["map"] = json!([""]), "gridworld.map[0]"),
-        ("row not a string", grid(), |d| d["gridworld"]["map"][0] = json!(3), "gridworld.map[0]"),
-        ("map not an array", grid(), |d| d["gridworld"]["map"] = json!("S.A"), "gridworld.map"),
-        ("all walls", grid(), |d| {
-            d["gridworld"]["map"] = json!(["##"]);
-            d["gridworld"]["rewards"] = json!({});
-        }, "gridworld.map"),
-        ("missing rewards", grid(), |d| { d["gridworld"].as_object_mut().map(|o| o.remove("rewards")); }, "gridworld.rewards"),
-        ("unknown gridworld field", grid(), |d| d["gridworld"]["walls"] = json!(1), "gridworld.walls"),
-        ("unknown top-level field", grid(), |d| d["transitions"] = json!({}), "transitions"),
-        ("name not a string", grid(), |d| d["name"] = json!(1), "name"),
-        ("description not a string", grid(), |d| d["description"] = json!([]), "description"),
-        ("grid policy unknown state", grid(), |d| d["policies"] = json!({"p": {"9,9": "up"}}), "policies.p[\"9,9\"]"),
-        ("grid policy unknown action", grid(), |d| d["policies"] = json!({"p": {"0,0": "north"}}), "policies.p[\"0,0\"]"),
-        ("probabilities not summing to 1", general(), |d| d["transitions"]["a"]["go"][0][0] = json!(0.6), "transitions.a.go"),
-        ("negative probability", general(), |d| {
-            d["transitions"]["a"]["go"] = json!([[1.5, "b", 0, false], [-0.5, "a", 0, false]]);
-        }, "transitions.a.go[1][0]"),
-        ("empty outcome list", general(), |d| d["transitions"]["b"]["go"] = json!([]), "transitions.b.go"),
-        ("unknown start", general(), |d| d["start"] = json!("nowhere"), "start"),
-        ("unknown action in transitions", general(), |d| d["transitions"]["c"]["jump"] = json!([[1.0, "c", 0, true]]), "transitions.c.jump"),
-        ("duplicate action names", general(), |d| d["actions"] = json!(["stay", "go", "stay"]), "actions[2]"),
-        ("empty actions", general(), |d| d["actions"] = json!([]), "actions"),
-        ("action not a string", general(), |d| d["actions"][1] = json!(2), "actions[1]"),
-        ("missing actions", general(), |d| { d.as_object_mut().map(|o| o.remove("actions")); }, "actions"),
-        ("outcome of three", general(), |d| d["transitions"]["a"]["stay"][0] = json!([1.0, "a", 0.1]), "transitions.a.stay[0]"),
-        ("outcome not an array", general(), |d| d["transitions"]["a"]["stay"][0] = json!({"p": 1}), "transitions.a.stay[0]"),
-        ("done not a boolean", general(), |d| d["transitions"]["a"]["stay"][0][3] = json!(0), "transitions.a.stay[0][3]"),
-        ("reward a string", general(), |d| d["transitions"]["a"]["stay"][0][2] = json!("1"), "transitions.a.stay[0][2]"),
-        ("fractional next state", general(), |d| d["transitions"]["a"]["stay"][0][1] = json!(1.5), "transitions.a.stay[0][1]"),
-        ("next state null", general(), |d| d["transitions"]["a"]["stay"][0][1] = json!(null), "transitions.a.stay[0][1]"),
-        ("empty transitions", general(), |d| d["transitions"] = json!({}), "transitions"),
-        ("transitions an array", general(), |d| d["transitions"] = json!([]), "transitions"),
-        ("state not an object", general(), |d| d["transitions"]["b"] = json!([]), "transitions.b"),
-        ("numeric state label path", general(), |d| d["transitions"]["3"] = json!({"go": 1}), "transitions[\"3\"].go"),
-        ("unknown top-level field", general(), |d| d["gamma"] = json!(0.9), "gamma"),
-        ("policies not an object", general(), |d| d["policies"] = json!(["mixed"]), "policies"),
-        ("policy not an object", general(), |d| d["policies"]["mixed"] = json!("go"), "policies.mixed"),
-        ("policy unknown state", general(), |d| d["policies"]["mixed"]["7"] = json!("go"), "policies.mixed[\"7\"]"),
-        ("policy unknown action", general(), |d| d["policies"]["mixed"]["b"] = json!("fly"), "policies.mixed.b"),
-        ("policy unknown action in distribution", general(), |d| d["policies"]["mixed"]["b"] = json!({"fly": 1.0}), "policies.mixed.b.fly"),
-        ("policy action not available", general(), |d| d["policies"]["mixed"]["b"] = json!("risk"), "policies.mixed.b"),
-        ("policy action not available in distribution", general(), |d| {
-            d["policies"]["mixed"]["b"] = json!({"go": 0.5, "risk": 0.5});
-        }, "policies.mixed.b.risk"),
-        ("policy probabilities not summing to 1", general(), |d| {
-            d["policies"]["mixed"]["b"] = json!({"go": 0.5, "stay": 0.3});
-        }, "policies.mixed.b"),
-        ("policy negative probability", general(), |d| {
-            d["policies"]["mixed"]["b"] = json!({"go": 1.5, "stay": -0.5});
-        }, "policies.mixed.b.stay"),
-        ("policy entry a number", general(), |d| d["policies"]["mixed"]["b"] = json!(1), "policies.mixed.b"),
-        ("policy empty distribution", general(), |d| d["policies"]["mixed"]["b"] = json!({}), "policies.mixed.b"),
+        (
+            "ragged map",
+            grid(),
+            |d| d["gridworld"]["map"][1] = json!(".#"),
+            "gridworld.map[1]",
+        ),
+        (
+            "unknown character",
+            grid(),
+            |d| d["gridworld"]["map"][0] = json!("S.x"),
+            "gridworld.map[0]",
+        ),
+        (
+            "two starts",
+            grid(),
+            |d| d["gridworld"]["map"][1] = json!("S#A"),
+            "gridworld.map[1]",
+        ),
+        (
+            "long reward key",
+            grid(),
+            |d| d["gridworld"]["rewards"]["AB"] = json!(1),
+            "gridworld.rewards.AB",
+        ),
+        (
+            "reward key .",
+            grid(),
+            |d| d["gridworld"]["rewards"]["."] = json!(1),
+            "gridworld.rewards[\".\"]",
+        ),
+        (
+            "reward key #",
+            grid(),
+            |d| d["gridworld"]["rewards"]["#"] = json!(1),
+            "gridworld.rewards[\"#\"]",
+        ),
+        (
+            "reward key S",
+            grid(),
+            |d| d["gridworld"]["rewards"]["S"] = json!(1),
+            "gridworld.rewards.S",
+        ),
+        (
+            "reward key without cell",
+            grid(),
+            |d| d["gridworld"]["rewards"]["B"] = json!(2),
+            "gridworld.rewards.B",
+        ),
+        (
+            "reward not a number",
+            grid(),
+            |d| d["gridworld"]["rewards"]["A"] = json!(null),
+            "gridworld.rewards.A",
+        ),
+        (
+            "slip 1",
+            grid(),
+            |d| d["gridworld"]["slip"] = json!(1.0),
+            "gridworld.slip",
+        ),
+        (
+            "negative slip",
+            grid(),
+            |d| d["gridworld"]["slip"] = json!(-0.1),
+            "gridworld.slip",
+        ),
+        (
+            "step reward a string",
+            grid(),
+            |d| d["gridworld"]["step_reward"] = json!("1"),
+            "gridworld.step_reward",
+        ),
+        (
+            "empty map",
+            grid(),
+            |d| d["gridworld"]["map"] = json!([]),
+            "gridworld.map",
+        ),
+        (
+            "empty row",
+            grid(),
+            |d| d["gridworld"]["map"] = json!([""]),
+            "gridworld.map[0]",
+        ),
+        (
+            "row not a string",
+            grid(),
+            |d| d["gridworld"]["map"][0] = json!(3),
+            "gridworld.map[0]",
+        ),
+        (
+            "map not an array",
+            grid(),
+            |d| d["gridworld"]["map"] = json!("S.A"),
+            "gridworld.map",
+        ),
+        (
+            "all walls",
+            grid(),
+            |d| {
+                d["gridworld"]["map"] = json!(["##"]);
+                d["gridworld"]["rewards"] = json!({});
+            },
+            "gridworld.map",
+        ),
+        (
+            "missing rewards",
+            grid(),
+            |d| {
+                d["gridworld"].as_object_mut().map(|o| o.remove("rewards"));
+            },
+            "gridworld.rewards",
+        ),
+        (
+            "unknown gridworld field",
+            grid(),
+            |d| d["gridworld"]["walls"] = json!(1),
+            "gridworld.walls",
+        ),
+        (
+            "unknown top-level field",
+            grid(),
+            |d| d["transitions"] = json!({}),
+            "transitions",
+        ),
+        (
+            "name not a string",
+            grid(),
+            |d| d["name"] = json!(1),
+            "name",
+        ),
+        (
+            "description not a string",
+            grid(),
+            |d| d["description"] = json!([]),
+            "description",
+        ),
+        (
+            "grid policy unknown state",
+            grid(),
+            |d| d["policies"] = json!({"p": {"9,9": "up"}}),
+            "policies.p[\"9,9\"]",
+        ),
+        (
+            "grid policy unknown action",
+            grid(),
+            |d| d["policies"] = json!({"p": {"0,0": "north"}}),
+            "policies.p[\"0,0\"]",
+        ),
+        (
+            "probabilities not summing to 1",
+            general(),
+            |d| d["transitions"]["a"]["go"][0][0] = json!(0.6),
+            "transitions.a.go",
+        ),
+        (
+            "negative probability",
+            general(),
+            |d| {
+                d["transitions"]["a"]["go"] = json!([[1.5, "b", 0, false], [-0.5, "a", 0, false]]);
+            },
+            "transitions.a.go[1][0]",
+        ),
+        (
+            "empty outcome list",
+            general(),
+            |d| d["transitions"]["b"]["go"] = json!([]),
+            "transitions.b.go",
+        ),
+        (
+            "unknown start",
+            general(),
+            |d| d["start"] = json!("nowhere"),
+            "start",
+        ),
+        (
+            "unknown action in transitions",
+            general(),
+            |d| d["transitions"]["c"]["jump"] = json!([[1.0, "c", 0, true]]),
+            "transitions.c.jump",
+        ),
+        (
+            "duplicate action names",
+            general(),
+            |d| d["actions"] = json!(["stay", "go", "stay"]),
+            "actions[2]",
+        ),
+        (
+            "empty actions",
+            general(),
+            |d| d["actions"] = json!([]),
+            "actions",
+        ),
+        (
+            "action not a string",
+            general(),
+            |d| d["actions"][1] = json!(2),
+            "actions[1]",
+        ),
+        (
+            "missing actions",
+            general(),
+            |d| {
+                d.as_object_mut().map(|o| o.remove("actions"));
+            },
+            "actions",
+        ),
+        (
+            "outcome of three",
+            general(),
+            |d| d["transitions"]["a"]["stay"][0] = json!([1.0, "a", 0.1]),
+            "transitions.a.stay[0]",
+        ),
+        (
+            "outcome not an array",
+            general(),
+            |d| d["transitions"]["a"]["stay"][0] = json!({"p": 1}),
+            "transitions.a.stay[0]",
+        ),
+        (
+            "done not a boolean",
+            general(),
+            |d| d["transitions"]["a"]["stay"][0][3] = json!(0),
+            "transitions.a.stay[0][3]",
+        ),
+        (
+            "reward a string",
+            general(),
+            |d| d["transitions"]["a"]["stay"][0][2] = json!("1"),
+            "transitions.a.stay[0][2]",
+        ),
+        (
+            "fractional next state",
+            general(),
+            |d| d["transitions"]["a"]["stay"][0][1] = json!(1.5),
+            "transitions.a.stay[0][1]",
+        ),
+        (
+            "next state null",
+            general(),
+            |d| d["transitions"]["a"]["stay"][0][1] = json!(null),
+            "transitions.a.stay[0][1]",
+        ),
+        (
+            "empty transitions",
+            general(),
+            |d| d["transitions"] = json!({}),
+            "transitions",
+        ),
+        (
+            "transitions an array",
+            general(),
+            |d| d["transitions"] = json!([]),
+            "transitions",
+        ),
+        (
+            "state not an object",
+            general(),
+            |d| d["transitions"]["b"] = json!([]),
+            "transitions.b",
+        ),
+        (
+            "numeric state label path",
+            general(),
+            |d| d["transitions"]["3"] = json!({"go": 1}),
+            "transitions[\"3\"].go",
+        ),
+        (
+            "unknown top-level field",
+            general(),
+            |d| d["gamma"] = json!(0.9),
+            "gamma",
+        ),
+        (
+            "policies not an object",
+            general(),
+            |d| d["policies"] = json!(["mixed"]),
+            "policies",
+        ),
+        (
+            "policy not an object",
+            general(),
+            |d| d["policies"]["mixed"] = json!("go"),
+            "policies.mixed",
+        ),
+        (
+            "policy unknown state",
+            general(),
+            |d| d["policies"]["mixed"]["7"] = json!("go"),
+            "policies.mixed[\"7\"]",
+        ),
+        (
+            "policy unknown action",
+            general(),
+            |d| d["policies"]["mixed"]["b"] = json!("fly"),
+            "policies.mixed.b",
+        ),
+        (
+            "policy unknown action in distribution",
+            general(),
+            |d| d["policies"]["mixed"]["b"] = json!({"fly": 1.0}),
+            "policies.mixed.b.fly",
+        ),
+        (
+            "policy action not available",
+            general(),
+            |d| d["policies"]["mixed"]["b"] = json!("risk"),
+            "policies.mixed.b",
+        ),
+        (
+            "policy action not available in distribution",
+            general(),
+            |d| {
+                d["policies"]["mixed"]["b"] = json!({"go": 0.5, "risk": 0.5});
+            },
+            "policies.mixed.b.risk",
+        ),
+        (
+            "policy probabilities not summing to 1",
+            general(),
+            |d| {
+                d["policies"]["mixed"]["b"] = json!({"go": 0.5, "stay": 0.3});
+            },
+            "policies.mixed.b",
+        ),
+        (
+            "policy negative probability",
+            general(),
+            |d| {
+                d["policies"]["mixed"]["b"] = json!({"go": 1.5, "stay": -0.5});
+            },
+            "policies.mixed.b.stay",
+        ),
+        (
+            "policy entry a number",
+            general(),
+            |d| d["policies"]["mixed"]["b"] = json!(1),
+            "policies.mixed.b",
+        ),
+        (
+            "policy empty distribution",
+            general(),
+            |d| d["policies"]["mixed"]["b"] = json!({}),
+            "policies.mixed.b",
+        ),
     ];
     for (what, mut doc, edit, path) in cases {
         edit(&mut doc);
@@ -561,7 +861,9 @@ fn gridworld_dynamics() {
     let into_a: f64 = o.iter().filter(|x| x.next == 2).map(|x| x.prob).sum();
     assert!((into_a - 0.7).abs() < 1e-15);
     assert!(o.iter().all(|x| (x.next == 2) == x.done));
-    assert!(o.iter().all(|x| x.reward == if x.done { 2.5 } else { -1.0 }));
+    assert!(o
+        .iter()
+        .all(|x| x.reward == if x.done { 2.5 } else { -1.0 }));
     let up: Vec<usize> = o.iter().map(|x| x.next).collect();
     assert_eq!(up, [0, 1, 1, 2]);
     // Without slip, one outcome per action.
@@ -579,7 +881,10 @@ fn no_policy_no_reward_and_empty_inputs() {
     };
     let ev = evaluate(&mdp, &none, &[0.5, 0.9], 10, true);
     assert!(ev.values.iter().all(|&v| v == 0.0));
-    assert!(ev.timelines.as_ref().is_some_and(|t| t.iter().all(|&g| g == 0.0)));
+    assert!(ev
+        .timelines
+        .as_ref()
+        .is_some_and(|t| t.iter().all(|&g| g == 0.0)));
     let ev = evaluate(&mdp, &none, &[], 0, false);
     assert!(ev.values.is_empty() && ev.timelines.is_none());
     // A policy naming actions the model does not have is not a panic.
@@ -595,7 +900,7 @@ fn no_policy_no_reward_and_empty_inputs() {
 #[test]
 #[ignore]
 fn benchmark_open_100x100() {
-    for slip in [0.0, 0.1] {
+    for (slip, step) in [(0.0, 0.0), (0.1, 0.0), (0.2, -0.01)] {
         let mut map = vec![".".repeat(100); 100];
         let put = |map: &mut Vec<String>, r: usize, c: usize, ch: char| {
             let mut row: Vec<char> = map[r].chars().collect();
@@ -610,7 +915,7 @@ fn benchmark_open_100x100() {
         put(&mut map, 60, 20, 'E');
         let doc = json!({"gridworld": {"map": map,
             "rewards": {"A": 1, "B": 2, "C": 3, "D": 4, "E": 0.5},
-            "slip": slip, "step_reward": 0.0}});
+            "slip": slip, "step_reward": step}});
         let t0 = std::time::Instant::now();
         let mdp = parse(&doc);
         let policies = make_policies(&mdp, &PolicySpec::Goals).expect("goals");
@@ -619,7 +924,7 @@ fn benchmark_open_100x100() {
         let evals = evaluate_all(&mdp, &policies, &gammas, 1024, true);
         let t2 = std::time::Instant::now();
         println!(
-            "100x100 slip {slip}: {} policies, parse+VI {:.3} s, evaluation {:.3} s, total {:.3} s",
+            "100x100 slip {slip} step reward {step}: {} policies, parse+VI {:.3} s, evaluation {:.3} s, total {:.3} s",
             policies.len(),
             (t1 - t0).as_secs_f64(),
             (t2 - t1).as_secs_f64(),

@@ -154,8 +154,8 @@ pub fn evaluate(
     let mut values = vec![0.0; n * m];
     let chain = Chain::build(mdp, policy);
     let r_max = chain.reward.iter().fold(0.0f64, |a, r| a.max(r.abs()));
-    if n == 0 || !(r_max > 0.0) {
-        // Zero rewards (or NaN ones, which no validated MDP has): all zero.
+    if n == 0 || r_max <= 0.0 {
+        // No reward anywhere: everything is zero.
         return PolicyEvaluation { timelines, values };
     }
 
@@ -217,7 +217,7 @@ pub fn evaluate(
         std::mem::swap(&mut g, &mut g_next);
         std::mem::swap(&mut alive, &mut alive_next);
         let alive_max = alive.iter().fold(0.0f64, |a, &x| a.max(x));
-        if !(alive_max > 0.0) {
+        if alive_max <= 0.0 {
             // Every path has ended: g is 0 from here on.
             break;
         }
@@ -277,7 +277,9 @@ pub fn evaluate_all(
     horizon: usize,
     with_timelines: bool,
 ) -> Vec<PolicyEvaluation> {
-    parallel_map(policies, |p| evaluate(mdp, p, gammas, horizon, with_timelines))
+    parallel_map(policies, |p| {
+        evaluate(mdp, p, gammas, horizon, with_timelines)
+    })
 }
 
 /// `f` applied to every item, on up to the machine's parallelism in threads,
@@ -321,4 +323,73 @@ pub(crate) fn parallel_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + 
         .zip(items)
         .map(|(slot, item)| slot.take().unwrap_or_else(|| f(item)))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn parallel_map_keeps_order() {
+        let items: Vec<usize> = (0..37).collect();
+        assert_eq!(
+            parallel_map(&items, |&i| i * i),
+            items.iter().map(|i| i * i).collect::<Vec<_>>()
+        );
+        let none: Vec<usize> = Vec::new();
+        assert!(parallel_map(&none, |&i| i).is_empty());
+    }
+
+    #[test]
+    fn chain_merges_duplicate_outcomes_and_drops_done_ones() {
+        let mdp = Mdp::from_json(&json!({
+            "actions": ["a"],
+            "transitions": {"x": {"a": [[0.25, "x", 1.0, false], [0.25, "x", 1.0, false], [0.5, "y", 2.0, true]]}}
+        }))
+        .expect("valid");
+        let policy = Policy {
+            name: "p".into(),
+            actions: vec![Action::Det(0), Action::None],
+        };
+        let chain = Chain::build(&mdp, &policy);
+        assert_eq!(chain.row_ptr, [0, 1, 1]);
+        assert_eq!((chain.col.clone(), chain.val.clone()), (vec![0], vec![0.5]));
+        assert_eq!(chain.reward, [1.5, 0.0]);
+        assert_eq!(chain.acts, [true, false]);
+        // V = 1.5 / (1 − γ/2), g(τ) = 1.5 · 2^(1−τ).
+        let ev = evaluate(&mdp, &policy, &[0.0, 0.5, 0.9], 3, true);
+        assert_eq!(ev.timelines, Some(vec![1.5, 0.75, 0.375, 0.0, 0.0, 0.0]));
+        for (j, g) in [0.0f64, 0.5, 0.9].iter().enumerate() {
+            let want = 1.5 / (1.0 - g / 2.0);
+            assert!(
+                (ev.values[j] - want).abs() < 1e-13 * want,
+                "{} vs {want}",
+                ev.values[j]
+            );
+        }
+    }
+
+    #[test]
+    fn gammas_in_any_order() {
+        let mdp = Mdp::from_json(&json!({
+            "actions": ["a"],
+            "transitions": {"x": {"a": [[1.0, "x", 1.0, false]]}}
+        }))
+        .expect("valid");
+        let policy = Policy {
+            name: "p".into(),
+            actions: vec![Action::Det(0)],
+        };
+        let gammas = [0.9, 0.1, 0.5];
+        let ev = evaluate(&mdp, &policy, &gammas, 0, false);
+        for (j, g) in gammas.iter().enumerate() {
+            let want = 1.0 / (1.0 - g);
+            assert!(
+                (ev.values[j] - want).abs() < 1e-12 * 10.0,
+                "{} vs {want}",
+                ev.values[j]
+            );
+        }
+    }
 }

@@ -731,3 +731,51 @@ fn parse_policies(v: &Value, mdp: &Mdp) -> Result<Vec<Policy>, InputError> {
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn paths() {
+        assert_eq!(key_path("", "gridworld"), "gridworld");
+        assert_eq!(key_path("gridworld", "map"), "gridworld.map");
+        assert_eq!(key_path("transitions", "3"), "transitions[\"3\"]");
+        assert_eq!(key_path("policies.p", "0,1"), "policies.p[\"0,1\"]");
+        assert_eq!(key_path("x", "a\"b"), "x[\"a\\\"b\"]");
+        assert_eq!(key_path("x", ""), "x[\"\"]");
+        assert_eq!(index_path("gridworld.map", 2), "gridworld.map[2]");
+    }
+
+    #[test]
+    fn labels() {
+        assert_eq!(as_label(&json!("a"), ""), Ok("a".to_string()));
+        assert_eq!(as_label(&json!(12), ""), Ok("12".to_string()));
+        assert_eq!(as_label(&json!(-3), ""), Ok("-3".to_string()));
+        assert!(as_label(&json!(1.5), "p").is_err());
+        assert!(as_label(&json!(true), "p").is_err());
+    }
+
+    #[test]
+    fn numbers() {
+        assert_eq!(as_number(&json!(2), ""), Ok(2.0));
+        assert!(as_number(&json!("2"), "x").is_err());
+        assert!(as_number(&Value::Null, "x").is_err());
+    }
+
+    #[test]
+    fn start_cell_and_grid_layout() {
+        let mdp = Mdp::from_json(&json!({"gridworld": {
+            "map": ["#A.", ".S#"], "rewards": {"A": 1}, "slip": 0.0
+        }, "name": "n"}))
+        .expect("valid");
+        assert_eq!(mdp.name, "n");
+        assert_eq!(mdp.states, ["0,1", "0,2", "1,0", "1,1"]);
+        assert_eq!(mdp.start, Some(3));
+        let grid = mdp.grid.as_ref().expect("grid");
+        assert_eq!((grid.rows, grid.cols), (2, 3));
+        assert_eq!(grid.cell_key, [Some('A'), None, None, None]);
+        assert_eq!(mdp.state_index("1,1"), Some(3));
+    }
+}

@@ -317,7 +317,7 @@ impl QModel {
             }
             std::mem::swap(&mut v, &mut w);
             // A NaN change (overflowing values) also ends the iteration.
-            if !(change >= tol(max_abs)) {
+            if change.is_nan() || change < tol(max_abs) {
                 break;
             }
         }
@@ -342,5 +342,55 @@ impl QModel {
                 }
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn caps() {
+        assert_eq!(optimal_cap(0.5), 1200);
+        assert_eq!(optimal_cap(0.99), 11_000);
+        assert_eq!(optimal_cap(1.0 - 1e-12), OPTIMAL_MAX_SWEEPS);
+        assert_eq!(optimal_cap(f64::NAN), OPTIMAL_MAX_SWEEPS);
+    }
+
+    #[test]
+    fn goal_values_are_powers_of_gamma() {
+        let mdp = Mdp::from_json(&json!({"gridworld": {"map": ["S..A"], "rewards": {"A": 1}}}))
+            .expect("valid");
+        let model = QModel::build(&mdp, GOAL_GAMMA, |o| {
+            (if o.done { 1.0 } else { 0.0 }, !o.done)
+        });
+        let v = model.iterate(GOAL_MAX_SWEEPS, |_| VI_TOLERANCE);
+        // d steps away: γ^(d − 1), exactly, after d sweeps.
+        assert_eq!(v, [0.99 * 0.99, 0.99, 1.0, 0.0]);
+        let greedy = model.greedy(&v, true);
+        assert_eq!(
+            greedy[..3],
+            [Action::Det(3), Action::Det(3), Action::Det(3)]
+        );
+    }
+
+    #[test]
+    fn optimal_depends_on_gamma() {
+        // "now" pays 1 at once; "later" pays 3 two steps on.
+        let mdp = Mdp::from_json(&json!({
+            "actions": ["now", "later"],
+            "transitions": {
+                "s": {"now": [[1.0, "end", 1.0, true]], "later": [[1.0, "m", 0.0, false]]},
+                "m": {"now": [[1.0, "n", 0.0, false]]},
+                "n": {"now": [[1.0, "end", 3.0, true]]}
+            }
+        }))
+        .expect("valid");
+        let spec = PolicySpec::parse("optimal:0.5,0.9").expect("spec");
+        let p = make_policies(&mdp, &spec).expect("optimal");
+        assert_eq!(p[0].actions[0], Action::Det(0));
+        assert_eq!(p[1].actions[0], Action::Det(1));
+        assert_eq!(p[1].name, "optimal@0.9");
     }
 }
