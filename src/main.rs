@@ -133,7 +133,6 @@ fn run_build(
         horizon,
         k: Order::parse(k).map_err(|e| Failure::Input(format!("--k: {}", e.message)))?,
         timelines: !no_timelines,
-        threads: 0,
     };
     let doc = read_json(mdp_path)?;
     let stem = mdp_path

@@ -5,13 +5,12 @@
 
 use crate::library::{Library, Timelines};
 use crate::maths::discount::Order;
-use crate::maths::evaluate::{default_gammas, evaluate, PolicyEvaluation};
+use crate::maths::evaluate::{default_gammas, evaluate, parallel_map, PolicyEvaluation};
 use crate::maths::mdp::Mdp;
 use crate::maths::policy::{default_spec, make_policies, PolicySpec};
 use crate::maths::InputError;
 use serde_json::Value;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 
 /// Default number of discount factors (`--gammas`).
 pub const DEFAULT_GAMMAS: usize = 64;
@@ -34,8 +33,6 @@ pub struct BuildOptions {
     pub k: Order,
     /// Whether to store exact timelines (`false`: a Laplace-only library).
     pub timelines: bool,
-    /// Worker threads for evaluating policies (0: one per core).
-    pub threads: usize,
 }
 
 impl Default for BuildOptions {
@@ -46,7 +43,6 @@ impl Default for BuildOptions {
             horizon: DEFAULT_HORIZON,
             k: Order::Post(30),
             timelines: true,
-            threads: 0,
         }
     }
 }
@@ -130,7 +126,7 @@ pub fn build(
     )
 }
 
-/// Evaluates every policy, spreading them over worker threads.
+/// Evaluates every policy on the machine's cores, reporting each as it is done.
 fn evaluate_all(
     mdp: &Mdp,
     policies: &[crate::maths::policy::Policy],
@@ -138,35 +134,10 @@ fn evaluate_all(
     opts: &BuildOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Vec<PolicyEvaluation> {
-    let threads = match opts.threads {
-        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
-        t => t,
-    }
-    .clamp(1, policies.len().max(1));
-    let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let slots: Mutex<Vec<Option<PolicyEvaluation>>> = Mutex::new(vec![None; policies.len()]);
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(policy) = policies.get(i) else { break };
-                let e = evaluate(mdp, policy, gammas, opts.horizon, opts.timelines);
-                if let Ok(mut s) = slots.lock() {
-                    s[i] = Some(e);
-                }
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, policies.len());
-            });
-        }
-    });
-    let slots = slots.into_inner().unwrap_or_else(|poison| poison.into_inner());
-    slots
-        .into_iter()
-        .map(|e| {
-            e.unwrap_or_else(|| PolicyEvaluation {
-                timelines: None,
-                values: Vec::new(),
-            })
-        })
-        .collect()
+    parallel_map(policies, |policy| {
+        let e = evaluate(mdp, policy, gammas, opts.horizon, opts.timelines);
+        progress(done.fetch_add(1, Ordering::Relaxed) + 1, policies.len());
+        e
+    })
 }
