@@ -80,3 +80,536 @@ pub enum Discount {
     },
 }
 
+/// `base.name` (or `name` at the root).
+fn field_path(base: &str, name: &str) -> String {
+    if base.is_empty() {
+        name.to_string()
+    } else {
+        format!("{base}.{name}")
+    }
+}
+
+/// `base[i]`.
+fn index_path(base: &str, i: usize) -> String {
+    format!("{base}[{i}]")
+}
+
+/// The JSON type of `v`, as an error message names it.
+fn type_name(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+/// A finite number at `path`, with `-0` read as `0`.
+fn number(v: &Value, path: &str) -> Result<f64, InputError> {
+    match v.as_f64() {
+        Some(x) if x.is_finite() => Ok(x + 0.0),
+        Some(_) => Err(InputError::new(path, "must be a finite number")),
+        None => Err(InputError::new(
+            path,
+            format!("must be a number, got {}", type_name(v)),
+        )),
+    }
+}
+
+/// `v` as a JSON object at `path`.
+fn object<'a>(v: &'a Value, path: &str) -> Result<&'a serde_json::Map<String, Value>, InputError> {
+    v.as_object()
+        .ok_or_else(|| InputError::new(path, format!("must be an object, got {}", type_name(v))))
+}
+
+/// Refuses any key of `map` not in `allowed`.
+fn only_fields(
+    map: &serde_json::Map<String, Value>,
+    path: &str,
+    allowed: &[&str],
+) -> Result<(), InputError> {
+    for key in map.keys() {
+        if !allowed.contains(&key.as_str()) {
+            return Err(InputError::new(
+                field_path(path, key),
+                format!("unknown field; accepted: {}", allowed.join(", ")),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A required field of `map`.
+fn required<'a>(
+    map: &'a serde_json::Map<String, Value>,
+    path: &str,
+    name: &str,
+) -> Result<&'a Value, InputError> {
+    map.get(name)
+        .ok_or_else(|| InputError::new(field_path(path, name), "is required"))
+}
+
+/// An optional field of `map`; `null` counts as absent.
+fn optional<'a>(map: &'a serde_json::Map<String, Value>, name: &str) -> Option<&'a Value> {
+    map.get(name).filter(|v| !v.is_null())
+}
+
+/// A number `≥ 0` at `path`.
+fn non_negative(v: &Value, path: &str) -> Result<f64, InputError> {
+    let x = number(v, path)?;
+    if x < 0.0 {
+        return Err(InputError::new(path, format!("must be ≥ 0, got {v}")));
+    }
+    Ok(x)
+}
+
+/// A number `> 0` at `path`.
+fn positive(v: &Value, path: &str) -> Result<f64, InputError> {
+    let x = number(v, path)?;
+    if x <= 0.0 {
+        return Err(InputError::new(path, format!("must be > 0, got {v}")));
+    }
+    Ok(x)
+}
+
+/// The optional `deadline` of `map` (a number ≥ 0).
+fn deadline(map: &serde_json::Map<String, Value>, path: &str) -> Result<Option<f64>, InputError> {
+    optional(map, "deadline")
+        .map(|v| non_negative(v, &field_path(path, "deadline")))
+        .transpose()
+}
+
+/// The kinds a spec may have.
+const KINDS: &str = "exponential, hyperbolic, horizon, window, piecewise, mixture";
+
+/// A JSON number for `x`: an integer when `x` is a whole number that JSON
+/// integers hold exactly, otherwise a float.
+fn whole_or_float(x: f64) -> Value {
+    const EXACT: f64 = 9_007_199_254_740_992.0; // 2^53
+    if x.fract() == 0.0 && (0.0..EXACT).contains(&x) {
+        Value::from(x as u64)
+    } else {
+        Value::from(x)
+    }
+}
+
+impl Order {
+    /// Reads `k` from JSON: an integer `1..=MAX_K` (a whole number such as
+    /// `30.0` is accepted) or the string `"exact"`.
+    ///
+    /// # Errors
+    /// Anything else, at `path`.
+    pub fn from_json(v: &Value, path: &str) -> Result<Order, InputError> {
+        let wrong = || {
+            InputError::new(
+                path,
+                format!("must be an integer from 1 to {MAX_K} or \"exact\", got {v}"),
+            )
+        };
+        match v {
+            Value::String(s) if s == "exact" => Ok(Order::Exact),
+            Value::Number(n) => {
+                let x = n.as_f64().ok_or_else(wrong)?;
+                if x.fract() == 0.0 && (1.0..=f64::from(MAX_K)).contains(&x) {
+                    Ok(Order::Post(x as u32))
+                } else {
+                    Err(wrong())
+                }
+            }
+            _ => Err(wrong()),
+        }
+    }
+
+    /// Reads `k` from text (a command-line flag or a query string): `"30"` or
+    /// `"exact"`; surrounding whitespace is ignored.
+    ///
+    /// # Errors
+    /// Anything else, at path `k`.
+    pub fn parse(text: &str) -> Result<Order, InputError> {
+        let t = text.trim();
+        if t == "exact" {
+            return Ok(Order::Exact);
+        }
+        match t.parse::<u64>() {
+            Ok(k) if (1..=u64::from(MAX_K)).contains(&k) => Ok(Order::Post(k as u32)),
+            _ => Err(InputError::new(
+                "k",
+                format!("must be an integer from 1 to {MAX_K} or \"exact\", got {t:?}"),
+            )),
+        }
+    }
+
+    /// `k` as JSON: a number, or `"exact"`.
+    pub fn to_json(&self) -> Value {
+        match self {
+            Order::Post(k) => Value::from(*k),
+            Order::Exact => Value::from("exact"),
+        }
+    }
+}
+
+impl std::fmt::Display for Order {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Order::Post(k) => write!(f, "{k}"),
+            Order::Exact => write!(f, "exact"),
+        }
+    }
+}
+
+impl Discount {
+    /// Parses and validates a spec of contract §3. `path` names `v` in error
+    /// paths (e.g. `"discount"` gives `discount.terms[1].discount.rate`).
+    ///
+    /// Strict: unknown kinds and fields, missing required fields, wrong JSON
+    /// types and out-of-range numbers are errors whose message says what is
+    /// accepted. Optional fields (`power`, `to`, `deadline`) given as `null`
+    /// count as omitted.
+    ///
+    /// # Errors
+    /// The first problem found, with its JSON path.
+    pub fn from_json(v: &Value, path: &str) -> Result<Discount, InputError> {
+        Self::parse_at(v, path, 0)
+    }
+
+    /// [`Discount::from_json`] inside `depth` enclosing mixtures.
+    fn parse_at(v: &Value, path: &str, depth: usize) -> Result<Discount, InputError> {
+        let map = object(v, path)?;
+        let kind_path = field_path(path, "kind");
+        let kind = match required(map, path, "kind")? {
+            Value::String(s) => s.as_str(),
+            other => {
+                return Err(InputError::new(
+                    kind_path,
+                    format!(
+                        "must be a string (one of {KINDS}), got {}",
+                        type_name(other)
+                    ),
+                ))
+            }
+        };
+        match kind {
+            "exponential" => {
+                only_fields(map, path, &["kind", "gamma", "deadline"])?;
+                let p = field_path(path, "gamma");
+                let g = required(map, path, "gamma")?;
+                let gamma = number(g, &p)?;
+                if !(gamma > 0.0 && gamma < 1.0) {
+                    return Err(InputError::new(p, format!("must be in (0, 1), got {g}")));
+                }
+                Ok(Discount::Exponential {
+                    gamma,
+                    deadline: deadline(map, path)?,
+                })
+            }
+            "hyperbolic" => {
+                only_fields(map, path, &["kind", "rate", "power", "deadline"])?;
+                let rate = positive(required(map, path, "rate")?, &field_path(path, "rate"))?;
+                let power = optional(map, "power")
+                    .map(|p| positive(p, &field_path(path, "power")))
+                    .transpose()?
+                    .unwrap_or(1.0);
+                Ok(Discount::Hyperbolic {
+                    rate,
+                    power,
+                    deadline: deadline(map, path)?,
+                })
+            }
+            "horizon" => {
+                only_fields(map, path, &["kind", "steps", "deadline"])?;
+                let p = field_path(path, "steps");
+                let s = required(map, path, "steps")?;
+                let steps = number(s, &p)?;
+                if steps < 0.0 || steps.fract() != 0.0 {
+                    return Err(InputError::new(
+                        p,
+                        format!("must be an integer ≥ 0, got {s}"),
+                    ));
+                }
+                Ok(Discount::Horizon {
+                    steps,
+                    deadline: deadline(map, path)?,
+                })
+            }
+            "window" => {
+                only_fields(map, path, &["kind", "from", "to", "deadline"])?;
+                let from = non_negative(required(map, path, "from")?, &field_path(path, "from"))?;
+                let to = match optional(map, "to") {
+                    None => None,
+                    Some(t) => {
+                        let p = field_path(path, "to");
+                        let b = number(t, &p)?;
+                        if b <= from {
+                            return Err(InputError::new(
+                                p,
+                                format!(
+                                    "must be greater than from ({}), or null for ∞, got {t}",
+                                    whole_or_float(from)
+                                ),
+                            ));
+                        }
+                        Some(b)
+                    }
+                };
+                Ok(Discount::Window {
+                    from,
+                    to,
+                    deadline: deadline(map, path)?,
+                })
+            }
+            "piecewise" => {
+                only_fields(map, path, &["kind", "points", "deadline"])?;
+                let p = field_path(path, "points");
+                let pts = required(map, path, "points")?;
+                let list = pts.as_array().ok_or_else(|| {
+                    InputError::new(
+                        p.as_str(),
+                        format!("must be an array of [τ*, f] pairs, got {}", type_name(pts)),
+                    )
+                })?;
+                if list.is_empty() || list.len() > MAX_PIECEWISE_POINTS {
+                    return Err(InputError::new(
+                        p,
+                        format!(
+                            "must have 1 to {MAX_PIECEWISE_POINTS} points, got {}",
+                            list.len()
+                        ),
+                    ));
+                }
+                let mut points: Vec<(f64, f64)> = Vec::with_capacity(list.len());
+                for (i, item) in list.iter().enumerate() {
+                    let ip = index_path(&p, i);
+                    let pair = match item.as_array() {
+                        Some(a) if a.len() == 2 => a,
+                        _ => {
+                            return Err(InputError::new(
+                                ip,
+                                format!("must be a [τ*, f] pair of numbers, got {item}"),
+                            ))
+                        }
+                    };
+                    let xp = index_path(&ip, 0);
+                    let x = non_negative(&pair[0], &xp)?;
+                    if let Some(&(prev, _)) = points.last() {
+                        if x <= prev {
+                            return Err(InputError::new(
+                                xp,
+                                format!(
+                                    "τ* must increase strictly: must be greater than {}, got {}",
+                                    whole_or_float(prev),
+                                    pair[0]
+                                ),
+                            ));
+                        }
+                    }
+                    let f = non_negative(&pair[1], &index_path(&ip, 1))?;
+                    points.push((x, f));
+                }
+                Ok(Discount::Piecewise {
+                    points,
+                    deadline: deadline(map, path)?,
+                })
+            }
+            "mixture" => {
+                if map.contains_key("deadline") {
+                    return Err(InputError::new(
+                        field_path(path, "deadline"),
+                        "a mixture takes no deadline; give it to each term",
+                    ));
+                }
+                only_fields(map, path, &["kind", "terms"])?;
+                if depth >= MAX_MIXTURE_DEPTH {
+                    return Err(InputError::new(
+                        path,
+                        format!("mixtures may nest at most {MAX_MIXTURE_DEPTH} deep"),
+                    ));
+                }
+                let p = field_path(path, "terms");
+                let ts = required(map, path, "terms")?;
+                let list = ts.as_array().ok_or_else(|| {
+                    InputError::new(
+                        p.as_str(),
+                        format!(
+                            "must be an array of {{\"weight\", \"discount\"}} objects, got {}",
+                            type_name(ts)
+                        ),
+                    )
+                })?;
+                if list.is_empty() || list.len() > MAX_MIXTURE_TERMS {
+                    return Err(InputError::new(
+                        p,
+                        format!(
+                            "must have 1 to {MAX_MIXTURE_TERMS} terms, got {}",
+                            list.len()
+                        ),
+                    ));
+                }
+                let mut terms = Vec::with_capacity(list.len());
+                for (i, item) in list.iter().enumerate() {
+                    let ip = index_path(&p, i);
+                    let term = object(item, &ip)?;
+                    only_fields(term, &ip, &["weight", "discount"])?;
+                    let weight =
+                        non_negative(required(term, &ip, "weight")?, &field_path(&ip, "weight"))?;
+                    let inner = Discount::parse_at(
+                        required(term, &ip, "discount")?,
+                        &field_path(&ip, "discount"),
+                        depth + 1,
+                    )?;
+                    terms.push((weight, inner));
+                }
+                Ok(Discount::Mixture { terms })
+            }
+            other => Err(InputError::new(
+                kind_path,
+                format!("unknown kind {other:?}; accepted: {KINDS}"),
+            )),
+        }
+    }
+
+    /// The canonical JSON form: keys in a fixed order, every optional field
+    /// explicit except an absent `deadline` or an infinite window end
+    /// (omitted), `power` always present. `from_json(to_json(d)) == d` for
+    /// every parsed spec, so the text serves as a cache key. (A shifted spec
+    /// may hold values the parser refuses, such as a negative window end.)
+    pub fn to_json(&self) -> Value {
+        let mut m = serde_json::Map::new();
+        let with_deadline = |m: &mut serde_json::Map<String, Value>, d: &Option<f64>| {
+            if let Some(d) = d {
+                m.insert("deadline".into(), Value::from(*d));
+            }
+        };
+        match self {
+            Discount::Exponential { gamma, deadline } => {
+                m.insert("kind".into(), "exponential".into());
+                m.insert("gamma".into(), Value::from(*gamma));
+                with_deadline(&mut m, deadline);
+            }
+            Discount::Hyperbolic {
+                rate,
+                power,
+                deadline,
+            } => {
+                m.insert("kind".into(), "hyperbolic".into());
+                m.insert("rate".into(), Value::from(*rate));
+                m.insert("power".into(), Value::from(*power));
+                with_deadline(&mut m, deadline);
+            }
+            Discount::Horizon { steps, deadline } => {
+                m.insert("kind".into(), "horizon".into());
+                m.insert("steps".into(), whole_or_float(*steps));
+                with_deadline(&mut m, deadline);
+            }
+            Discount::Window { from, to, deadline } => {
+                m.insert("kind".into(), "window".into());
+                m.insert("from".into(), Value::from(*from));
+                if let Some(to) = to {
+                    m.insert("to".into(), Value::from(*to));
+                }
+                with_deadline(&mut m, deadline);
+            }
+            Discount::Piecewise { points, deadline } => {
+                m.insert("kind".into(), "piecewise".into());
+                let pts: Vec<Value> = points
+                    .iter()
+                    .map(|&(x, f)| Value::Array(vec![Value::from(x), Value::from(f)]))
+                    .collect();
+                m.insert("points".into(), Value::Array(pts));
+                with_deadline(&mut m, deadline);
+            }
+            Discount::Mixture { terms } => {
+                m.insert("kind".into(), "mixture".into());
+                let ts: Vec<Value> = terms
+                    .iter()
+                    .map(|(w, d)| {
+                        let mut t = serde_json::Map::new();
+                        t.insert("weight".into(), Value::from(*w));
+                        t.insert("discount".into(), d.to_json());
+                        Value::Object(t)
+                    })
+                    .collect();
+                m.insert("terms".into(), Value::Array(ts));
+            }
+        }
+        Value::Object(m)
+    }
+
+    /// The spec in force `t` steps later, `f_t(τ*) = f(τ* + t)` for the
+    /// time-anchored parts (contract §3): horizon steps `max(T − t, 0)`;
+    /// window bounds `max(a − t, 0)` and `b − t` (zero weight once `b − t ≤
+    /// 0`); piecewise points move left by t (τ* may become negative; f is
+    /// still held before the first point); deadlines `max(D − t, 0)`;
+    /// exponential and hyperbolic shapes unchanged; mixtures shift each term.
+    pub fn shifted(&self, steps_taken: u64) -> Discount {
+        let t = steps_taken as f64;
+        let dl = |d: &Option<f64>| d.map(|d| (d - t).max(0.0));
+        match self {
+            Discount::Exponential { gamma, deadline } => Discount::Exponential {
+                gamma: *gamma,
+                deadline: dl(deadline),
+            },
+            Discount::Hyperbolic {
+                rate,
+                power,
+                deadline,
+            } => Discount::Hyperbolic {
+                rate: *rate,
+                power: *power,
+                deadline: dl(deadline),
+            },
+            Discount::Horizon { steps, deadline } => Discount::Horizon {
+                steps: (steps - t).max(0.0),
+                deadline: dl(deadline),
+            },
+            Discount::Window { from, to, deadline } => Discount::Window {
+                from: (from - t).max(0.0),
+                to: to.map(|b| b - t),
+                deadline: dl(deadline),
+            },
+            Discount::Piecewise { points, deadline } => Discount::Piecewise {
+                points: points.iter().map(|&(x, f)| (x - t, f)).collect(),
+                deadline: dl(deadline),
+            },
+            Discount::Mixture { terms } => Discount::Mixture {
+                terms: terms
+                    .iter()
+                    .map(|(w, d)| (*w, d.shifted(steps_taken)))
+                    .collect(),
+            },
+        }
+    }
+
+    /// Where the spec stops weighting the future, if it does: a horizon's
+    /// steps, a window's end, a deadline (the smaller of the spec's own end
+    /// and its deadline); `None` for exponential, hyperbolic and piecewise
+    /// specs without a deadline and for an open window without one; a
+    /// mixture's is the largest of its terms' when every term has one.
+    /// Rollouts use it for their default number of steps.
+    pub fn natural_end(&self) -> Option<f64> {
+        let min_opt = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(x), Some(y)) => Some(x.min(y)),
+            (x, None) => x,
+            (None, y) => y,
+        };
+        match self {
+            Discount::Exponential { deadline, .. }
+            | Discount::Hyperbolic { deadline, .. }
+            | Discount::Piecewise { deadline, .. } => *deadline,
+            Discount::Horizon { steps, deadline } => min_opt(Some(*steps), *deadline),
+            Discount::Window { to, deadline, .. } => min_opt(*to, *deadline),
+            Discount::Mixture { terms } => {
+                let mut end = f64::NEG_INFINITY;
+                for (_, d) in terms {
+                    end = end.max(d.natural_end()?);
+                }
+                if end.is_finite() {
+                    Some(end)
+                } else {
+                    None
+                }
+            }
+        }
+    }
+}
