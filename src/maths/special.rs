@@ -349,7 +349,10 @@ mod tests {
         ];
         for (n, x, want) in cases {
             let got = poisson_cdf(n, x);
-            assert!(close_rel(got, want, 1e-13), "n = {n}, x = {x}: {got} vs {want}");
+            assert!(
+                close_rel(got, want, 1e-13),
+                "n = {n}, x = {x}: {got} vs {want}"
+            );
         }
     }
 
@@ -363,7 +366,10 @@ mod tests {
         ];
         for (n, x, want) in cases {
             let got = poisson_sf(n, x);
-            assert!(close_rel(got, want, 1e-12), "n = {n}, x = {x}: {got} vs {want}");
+            assert!(
+                close_rel(got, want, 1e-12),
+                "n = {n}, x = {x}: {got} vs {want}"
+            );
         }
     }
 
