@@ -1,8 +1,38 @@
 //! Post-k weights: `F_k(τ) = E[f(τ/U)]`, `U ~ Gamma(shape k, rate k)`
 //! (contract §2), so that `V_{f,k}(s) = Σ_τ g(τ) F_k(τ)`; and the impulse
 //! response `Φ_k(τ, τ*)` that gives the Post-k timeline.
+//!
+//! Methods, with `T* = τ/U` the distorted arrival time and
+//! `S(b) = P[T* > b] = P[U < τ/b] = P[Poisson(kτ/b) ≥ k]`:
+//!
+//! - horizon T (after a deadline D: `min(T, D)`): `F = 1 − S(T) =
+//!   P[Poisson(kτ/T) ≤ k − 1]` (paper Lemma 1); T = 0 gives 0.
+//! - window (a, b] (b cut at D): `F = S(a) − S(b)` (Lemmas 2 and 3); 0 when
+//!   b ≤ a.
+//! - piecewise: on each linear piece `f = α + βτ*` over `(lo, hi]`,
+//!   `E[f(T*); T* ∈ (lo, hi]] = α (S(lo) − S(hi)) + β (M(lo) − M(hi))` with
+//!   `M(b) = E[T*; T* > b] = τ·E[U⁻¹; U < τ/b] = τ·k/(k−1)·P[Gamma(k−1, rate
+//!   k) < τ/b]` for k ≥ 2, and for k = 1 (where `E[U⁻¹]` diverges)
+//!   `M(lo) − M(hi) = τ (E₁(τ/hi) − E₁(τ/lo))`. The first value is held on
+//!   `(0, x₀]`, the last on `(x_last, ∞)`; parts at τ* < 0 (after shifting)
+//!   are dropped and everything is cut at the deadline.
+//! - exponential and hyperbolic: quadrature in `v = ln u` of
+//!   `exp(L(v))`, `L(v) = ln p_V(v) + ln f(τe^{−v})`, where
+//!   `p_V(v) = √(k/2π)·e^{−δ(k)}·e^{−k(e^v − 1 − v)}` is the density of
+//!   `ln U` (δ = Stirling's error; this form has no large cancelling terms
+//!   at k = 1000). L is strictly concave for both shapes, so its mode is
+//!   found by safeguarded Newton and the integrand decreases monotonically on
+//!   either side; composite 10-point Gauss–Legendre panels, each about two
+//!   local standard deviations `1/√(−L'')` wide, are laid outward from the
+//!   mode until L has fallen 40 below its peak. With a deadline D the domain
+//!   is `v ≥ ln(τ/D)` and that point is a panel edge.
+//! - mixture: `Σ w·F_term`.
+//! - `k = "exact"` (U ≡ 1): `F(τ) = f(τ)·[τ ≤ D]`.
 
 use super::discount::{Discount, Order};
+use super::special::{exp_integral_e1, poisson_cdf_pair, stirling_error};
+use std::f64::consts::PI;
+use std::sync::OnceLock;
 
 /// `F(τ)` for `τ = 1..=horizon` (entry `τ − 1`), for discount `d` at order `k`.
 pub fn weights(d: &Discount, k: Order, horizon: usize) -> Vec<f64> {
@@ -12,12 +42,617 @@ pub fn weights(d: &Discount, k: Order, horizon: usize) -> Vec<f64> {
 }
 
 /// Fills `out[τ − 1] = F(τ)` for `τ = 1..=out.len()`.
-pub fn weights_into(_d: &Discount, _k: Order, out: &mut [f64]) {
-    out.fill(0.0);
+///
+/// `Order::Post(0)` is read as `Post(1)`; any spec, including shifted ones
+/// (negative window ends or piecewise points), gives finite values in
+/// `[0, max f]` up to rounding.
+pub fn weights_into(d: &Discount, k: Order, out: &mut [f64]) {
+    match k {
+        Order::Exact => {
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = exact_value(d, (i + 1) as f64);
+            }
+        }
+        Order::Post(k) => post_into(d, k.max(1), out),
+    }
 }
 
 /// `Φ_k(τ, τ*) = (1/τ) · k^{k+1}/k! · (τ/τ*)^{k+1} · e^{−kτ/τ*}`, computed in
 /// logs so that k = 1000 does not overflow. Zero for τ* ≤ 0.
-pub fn impulse_response(_k: u32, _tau: f64, _tau_star: f64) -> f64 {
-    0.0
+///
+/// Written as `Φ = (k/τ*)·P[Poisson(ku) = k]`, `u = τ/τ*`, with the Poisson
+/// probability in Loader's form `exp(−δ(k) − bd0(k, ku))/√(2πk)`.
+pub fn impulse_response(k: u32, tau: f64, tau_star: f64) -> f64 {
+    ImpulseKernel::new(k, tau_star).map_or(0.0, |kern| kern.at(tau))
+}
+
+/// `g̃_k(τ*) = Σ_{τ=1}^{H} g[τ − 1]·Φ_k(τ, τ*)`, `H = g.len()`: the Post-k
+/// timeline of an exact timeline `g` at `τ*` (0 for τ* ≤ 0 or k = 0).
+pub fn post_timeline(k: u32, g: &[f64], tau_star: f64) -> f64 {
+    let Some(kern) = ImpulseKernel::new(k, tau_star) else {
+        return 0.0;
+    };
+    g.iter()
+        .enumerate()
+        .filter(|(_, &gi)| gi != 0.0)
+        .map(|(i, &gi)| gi * kern.at((i + 1) as f64))
+        .sum()
+}
+
+/// `Φ_k(·, τ*)` with its τ-independent parts precomputed.
+struct ImpulseKernel {
+    k: f64,
+    /// `k/τ*`.
+    rate: f64,
+    /// `ln(k/τ*) − δ(k) − ½ ln(2πk)`.
+    ln_front: f64,
+}
+
+impl ImpulseKernel {
+    fn new(k: u32, tau_star: f64) -> Option<ImpulseKernel> {
+        if k == 0 || tau_star.is_nan() || tau_star <= 0.0 {
+            return None;
+        }
+        let kf = f64::from(k);
+        let rate = kf / tau_star;
+        Some(ImpulseKernel {
+            k: kf,
+            rate,
+            ln_front: rate.ln() - stirling_error(u64::from(k)) - 0.5 * (2.0 * PI * kf).ln(),
+        })
+    }
+
+    fn at(&self, tau: f64) -> f64 {
+        if tau.is_nan() || tau <= 0.0 || tau.is_infinite() {
+            return 0.0;
+        }
+        (self.ln_front - super::special::bd0(self.k, self.rate * tau)).exp()
+    }
+}
+
+/// `f(τ)·[τ ≤ D]`: the weight on the undistorted timeline.
+fn exact_value(d: &Discount, tau: f64) -> f64 {
+    let within = |dl: &Option<f64>| dl.map_or(true, |dl| tau <= dl);
+    match d {
+        Discount::Exponential { gamma, deadline } => {
+            if within(deadline) {
+                gamma.powf(tau)
+            } else {
+                0.0
+            }
+        }
+        Discount::Hyperbolic {
+            rate,
+            power,
+            deadline,
+        } => {
+            if within(deadline) {
+                (-power * (rate * tau).ln_1p()).exp()
+            } else {
+                0.0
+            }
+        }
+        Discount::Horizon { steps, deadline } => {
+            if tau <= *steps && within(deadline) {
+                1.0
+            } else {
+                0.0
+            }
+        }
+        Discount::Window { from, to, deadline } => {
+            let below_end = to.map_or(true, |b| tau <= b);
+            if tau > *from && below_end && within(deadline) {
+                1.0
+            } else {
+                0.0
+            }
+        }
+        Discount::Piecewise { points, deadline } => {
+            if within(deadline) {
+                piecewise_value(points, tau)
+            } else {
+                0.0
+            }
+        }
+        Discount::Mixture { terms } => terms.iter().map(|(w, t)| w * exact_value(t, tau)).sum(),
+    }
+}
+
+/// The piecewise-linear `f(τ*)`: first value held before the first point,
+/// last value after the last, linear in between.
+fn piecewise_value(points: &[(f64, f64)], x: f64) -> f64 {
+    let (Some(&(x0, f0)), Some(&(xl, fl))) = (points.first(), points.last()) else {
+        return 0.0;
+    };
+    if x <= x0 {
+        return f0;
+    }
+    if x >= xl {
+        return fl;
+    }
+    // First index whose τ* is ≥ x; 1 ≤ i < len here.
+    let i = points.partition_point(|&(xi, _)| xi < x);
+    let (xa, fa) = points[i - 1];
+    let (xb, fb) = points[i];
+    fa + (fb - fa) * (x - xa) / (xb - xa)
+}
+
+/// Fills `out` with `F_k` for integer `k ≥ 1`.
+fn post_into(d: &Discount, k: u32, out: &mut [f64]) {
+    match d {
+        Discount::Horizon { steps, deadline } => {
+            let end = deadline.map_or(*steps, |dl| steps.min(dl));
+            window_into(0.0, end, k, out);
+        }
+        Discount::Window { from, to, deadline } => {
+            let end = match (to, deadline) {
+                (Some(b), Some(dl)) => b.min(*dl),
+                (Some(b), None) => *b,
+                (None, Some(dl)) => *dl,
+                (None, None) => f64::INFINITY,
+            };
+            window_into(*from, end, k, out);
+        }
+        Discount::Piecewise { points, deadline } => {
+            piecewise_into(points, deadline.unwrap_or(f64::INFINITY), k, out);
+        }
+        Discount::Exponential { gamma, deadline } => {
+            let sigma = -gamma.ln();
+            quadrature_into(Shape::Exponential { sigma }, *deadline, k, out);
+        }
+        Discount::Hyperbolic {
+            rate,
+            power,
+            deadline,
+        } => {
+            quadrature_into(
+                Shape::Hyperbolic {
+                    rate: *rate,
+                    power: *power,
+                },
+                *deadline,
+                k,
+                out,
+            );
+        }
+        Discount::Mixture { terms } => {
+            out.fill(0.0);
+            let mut scratch = vec![0.0; out.len()];
+            for (w, term) in terms {
+                if *w == 0.0 {
+                    continue;
+                }
+                post_into(term, k, &mut scratch);
+                for (o, s) in out.iter_mut().zip(&scratch) {
+                    *o += w * s;
+                }
+            }
+        }
+    }
+}
+
+/// `S(b) = P[T* > b] = P[Poisson(kτ/b) ≥ k]` and its complement, as
+/// `(P[T* ≤ b], P[T* > b])`; `b ≤ 0` gives `(0, 1)`, `b = ∞` gives `(1, 0)`.
+fn tail_pair(k: u32, tau: f64, b: f64) -> (f64, f64) {
+    if b <= 0.0 {
+        return (0.0, 1.0);
+    }
+    poisson_cdf_pair(u64::from(k) - 1, f64::from(k) * tau / b)
+}
+
+/// `F = P[a < T* ≤ b]` for every τ; zero when `b ≤ max(a, 0)`.
+fn window_into(a: f64, b: f64, k: u32, out: &mut [f64]) {
+    let a = a.max(0.0);
+    if b.is_nan() || b <= a {
+        out.fill(0.0);
+        return;
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        let tau = (i + 1) as f64;
+        let (below_b, above_b) = tail_pair(k, tau, b);
+        let (below_a, above_a) = tail_pair(k, tau, a);
+        // P[T* ≤ b] − P[T* ≤ a] = P[T* > a] − P[T* > b]; take the pair of
+        // smaller magnitude for the better absolute accuracy.
+        let v = if below_b <= 0.5 {
+            below_b - below_a
+        } else {
+            above_a - above_b
+        };
+        *o = v.clamp(0.0, 1.0);
+    }
+}
+
+/// One linear piece `f = α + β τ*` on `(nodes[lo], nodes[hi]]`.
+struct Piece {
+    lo: usize,
+    hi: usize,
+    alpha: f64,
+    beta: f64,
+}
+
+/// Piecewise weights: the pieces of contract §3 cut to `(0, end]`, each
+/// integrated in closed form (see the module notes).
+fn piecewise_into(points: &[(f64, f64)], end: f64, k: u32, out: &mut [f64]) {
+    out.fill(0.0);
+    let (Some(&(x0, f0)), Some(&(xl, fl))) = (points.first(), points.last()) else {
+        return;
+    };
+    // (lo, hi, α, β) in τ*, before cutting.
+    let mut raw: Vec<(f64, f64, f64, f64)> = Vec::with_capacity(points.len() + 1);
+    raw.push((f64::NEG_INFINITY, x0, f0, 0.0));
+    for w in points.windows(2) {
+        let ((xa, fa), (xb, fb)) = (w[0], w[1]);
+        let beta = (fb - fa) / (xb - xa);
+        if beta == 0.0 {
+            raw.push((xa, xb, fa, 0.0));
+        } else {
+            raw.push((xa, xb, fa - beta * xa, beta));
+        }
+    }
+    raw.push((xl, f64::INFINITY, fl, 0.0));
+
+    let mut nodes: Vec<f64> = Vec::with_capacity(raw.len() + 1);
+    let mut pieces: Vec<Piece> = Vec::with_capacity(raw.len());
+    let node_index = |x: f64, nodes: &mut Vec<f64>| -> usize {
+        if nodes.last() != Some(&x) {
+            nodes.push(x);
+        }
+        nodes.len() - 1
+    };
+    for (lo, hi, alpha, beta) in raw {
+        let lo = lo.max(0.0);
+        let hi = hi.min(end);
+        if hi.is_nan() || hi <= lo || (alpha == 0.0 && beta == 0.0) {
+            continue;
+        }
+        let lo_i = node_index(lo, &mut nodes);
+        let hi_i = node_index(hi, &mut nodes);
+        pieces.push(Piece {
+            lo: lo_i,
+            hi: hi_i,
+            alpha,
+            beta,
+        });
+    }
+    if pieces.is_empty() {
+        return;
+    }
+    let need_moment = pieces.iter().any(|p| p.beta != 0.0);
+    let kf = f64::from(k);
+    let mut below = vec![0.0; nodes.len()];
+    let mut above = vec![0.0; nodes.len()];
+    let mut moment = vec![0.0; nodes.len()];
+    for (i, o) in out.iter_mut().enumerate() {
+        let tau = (i + 1) as f64;
+        for (j, &b) in nodes.iter().enumerate() {
+            let (p, q) = tail_pair(k, tau, b);
+            below[j] = p;
+            above[j] = q;
+            if need_moment {
+                moment[j] = tail_moment(k, kf, tau, b);
+            }
+        }
+        let mut total = 0.0;
+        for p in &pieces {
+            // P[lo < T* ≤ hi], from whichever tail pair is smaller.
+            let mass = if below[p.hi] <= 0.5 {
+                below[p.hi] - below[p.lo]
+            } else {
+                above[p.lo] - above[p.hi]
+            };
+            total += p.alpha * mass;
+            if p.beta != 0.0 {
+                total += p.beta * (moment[p.lo] - moment[p.hi]);
+            }
+        }
+        *o = total.max(0.0);
+    }
+}
+
+/// `M(b) = E[T*; T* > b]` for k ≥ 2, `= τ·k/(k−1)·P[Gamma(k−1, 1) < kτ/b]
+/// = τ·k/(k−1)·P[Poisson(kτ/b) ≥ k − 1]`; for k = 1 the finite part
+/// `−τ·E₁(τ/b)` (only differences are used, and only over finite pieces).
+/// `b = ∞` gives 0 for k ≥ 2 and is never used for k = 1.
+fn tail_moment(k: u32, kf: f64, tau: f64, b: f64) -> f64 {
+    if k == 1 {
+        if b.is_infinite() {
+            return 0.0;
+        }
+        if b <= 0.0 {
+            return 0.0; // E₁(∞) = 0
+        }
+        return -tau * exp_integral_e1(tau / b);
+    }
+    if b <= 0.0 {
+        return tau * kf / (kf - 1.0);
+    }
+    let (_, upper) = poisson_cdf_pair(u64::from(k) - 2, kf * tau / b);
+    tau * kf / (kf - 1.0) * upper
+}
+
+/// The smooth discount shapes integrated by quadrature.
+#[derive(Clone, Copy)]
+enum Shape {
+    /// `f = e^{−σ τ*}`.
+    Exponential { sigma: f64 },
+    /// `f = (1 + rate·τ*)^{−power}`.
+    Hyperbolic { rate: f64, power: f64 },
+}
+
+/// Gauss–Legendre points per panel.
+const GL_POINTS: usize = 10;
+/// Panel width in local standard deviations `1/√(−L'')`.
+const PANEL_SDS: f64 = 2.0;
+/// Widest panel in v.
+const PANEL_MAX: f64 = 4.0;
+/// Panels are laid until the log-integrand is this far below its peak
+/// (e^{−40} ≈ 4e-18).
+const LOG_CUTOFF: f64 = 40.0;
+/// Guard on the number of panels on each side of the mode.
+const MAX_PANELS: usize = 4000;
+
+/// Nodes and weights of `GL_POINTS`-point Gauss–Legendre quadrature on
+/// [−1, 1], by Newton's method on the Legendre recurrence.
+fn gauss_legendre() -> &'static ([f64; GL_POINTS], [f64; GL_POINTS]) {
+    static RULE: OnceLock<([f64; GL_POINTS], [f64; GL_POINTS])> = OnceLock::new();
+    RULE.get_or_init(|| {
+        let n = GL_POINTS;
+        let mut x = [0.0; GL_POINTS];
+        let mut w = [0.0; GL_POINTS];
+        for i in 0..n {
+            // Chebyshev-like first guess for the i-th root.
+            let mut z = (PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+            let mut dp = 1.0;
+            for _ in 0..100 {
+                let (mut p0, mut p1) = (1.0_f64, z);
+                for j in 2..=n {
+                    let jf = j as f64;
+                    let p2 = ((2.0 * jf - 1.0) * z * p1 - (jf - 1.0) * p0) / jf;
+                    p0 = p1;
+                    p1 = p2;
+                }
+                // p1 = P_n(z), p0 = P_{n−1}(z).
+                dp = n as f64 * (z * p1 - p0) / (z * z - 1.0);
+                let dz = p1 / dp;
+                z -= dz;
+                if dz.abs() < 1e-16 {
+                    break;
+                }
+            }
+            x[i] = z;
+            w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
+        }
+        (x, w)
+    })
+}
+
+/// `L(v)` and its first two derivatives for one τ.
+struct LogIntegrand {
+    k: f64,
+    ln_c: f64,
+    shape: Shape,
+    tau: f64,
+}
+
+impl LogIntegrand {
+    /// `(L, L', L'')` at v.
+    fn eval(&self, v: f64) -> (f64, f64, f64) {
+        let em = v.exp_m1();
+        let ev = em + 1.0;
+        let base = self.ln_c - self.k * (em - v);
+        let d1 = -self.k * em;
+        let d2 = -self.k * ev;
+        match self.shape {
+            Shape::Exponential { sigma } => {
+                let a = sigma * self.tau / ev;
+                (base - a, d1 + a, d2 - a)
+            }
+            Shape::Hyperbolic { rate, power } => {
+                let q = rate * self.tau / ev;
+                let r = q / (1.0 + q);
+                (
+                    base - power * q.ln_1p(),
+                    d1 + power * r,
+                    d2 - power * r / (1.0 + q),
+                )
+            }
+        }
+    }
+
+    /// `L(v)` alone.
+    fn value(&self, v: f64) -> f64 {
+        let em = v.exp_m1();
+        let ev = em + 1.0;
+        let base = self.ln_c - self.k * (em - v);
+        match self.shape {
+            Shape::Exponential { sigma } => base - sigma * self.tau / ev,
+            Shape::Hyperbolic { rate, power } => base - power * (rate * self.tau / ev).ln_1p(),
+        }
+    }
+
+    /// A v where `L' < 0`: the mode lies left of it.
+    fn right_bracket(&self) -> f64 {
+        match self.shape {
+            Shape::Exponential { sigma } => (sigma * self.tau / self.k).ln_1p(),
+            Shape::Hyperbolic { power, .. } => (power / self.k).ln_1p(),
+        }
+    }
+}
+
+/// `F_k` of an exponential or hyperbolic shape, by quadrature in v = ln u.
+fn quadrature_into(shape: Shape, deadline: Option<f64>, k: u32, out: &mut [f64]) {
+    if let Some(dl) = deadline {
+        if dl.is_nan() || dl <= 0.0 {
+            out.fill(0.0);
+            return;
+        }
+    }
+    let kf = f64::from(k);
+    let ln_c = 0.5 * (kf / (2.0 * PI)).ln() - stirling_error(u64::from(k));
+    let rule = gauss_legendre();
+    for (i, o) in out.iter_mut().enumerate() {
+        let tau = (i + 1) as f64;
+        let li = LogIntegrand {
+            k: kf,
+            ln_c,
+            shape,
+            tau,
+        };
+        // T* = τ e^{−v} ≤ D  ⟺  v ≥ ln(τ/D).
+        let lower = deadline.map(|dl| (tau / dl).ln());
+        *o = integrate(&li, lower, rule).max(0.0);
+    }
+}
+
+/// The mode of the strictly concave L on `[lower, ∞)`.
+fn mode(li: &LogIntegrand, lower: Option<f64>) -> f64 {
+    let mut a = lower.map_or(0.0, |l| l.max(0.0));
+    let mut b = li.right_bracket();
+    if li.eval(a).1 <= 0.0 || a >= b {
+        return a;
+    }
+    let mut x = a;
+    for _ in 0..200 {
+        let (_, d1, d2) = li.eval(x);
+        if d1 > 0.0 {
+            a = x;
+        } else {
+            b = x;
+        }
+        let newton = x - d1 / d2;
+        let next = if newton > a && newton < b && newton.is_finite() {
+            newton
+        } else {
+            0.5 * (a + b)
+        };
+        if (next - x).abs() <= 1e-13 * (1.0 + x.abs()) || b - a <= 1e-13 * (1.0 + x.abs()) {
+            return next;
+        }
+        x = next;
+    }
+    x
+}
+
+/// Panel width at edge `e`, stepping in `direction` (±1): two local standard
+/// deviations, measured at `e` and at the tentative far edge, whichever is
+/// narrower.
+fn panel_width(li: &LogIntegrand, curvature_e: f64, e: f64, direction: f64) -> f64 {
+    let width = |c: f64| {
+        if c > 0.0 && c.is_finite() {
+            (PANEL_SDS / c.sqrt()).min(PANEL_MAX)
+        } else {
+            PANEL_MAX
+        }
+    };
+    let w0 = width(curvature_e);
+    let far = li.eval(e + direction * w0).2;
+    w0.min(width(-far))
+}
+
+/// `∫_{lower}^{∞} exp(L(v)) dv` (lower = −∞ when `None`).
+fn integrate(
+    li: &LogIntegrand,
+    lower: Option<f64>,
+    rule: &([f64; GL_POINTS], [f64; GL_POINTS]),
+) -> f64 {
+    let (nodes, weights) = rule;
+    let panel = |x0: f64, x1: f64| -> f64 {
+        let half = 0.5 * (x1 - x0);
+        let mid = 0.5 * (x1 + x0);
+        let mut s = 0.0;
+        for (t, w) in nodes.iter().zip(weights) {
+            s += w * li.value(mid + half * t).exp();
+        }
+        s * half
+    };
+    let vm = mode(li, lower);
+    let (peak, _, curv) = li.eval(vm);
+    if peak.is_nan() || peak < -800.0 {
+        return 0.0;
+    }
+    let stop = peak - LOG_CUTOFF;
+    let mut total = 0.0;
+
+    // Rightward from the mode.
+    let mut e = vm;
+    let mut c = -curv;
+    for _ in 0..MAX_PANELS {
+        let w = panel_width(li, c, e, 1.0);
+        let next = e + w;
+        total += panel(e, next);
+        let (l, _, d2) = li.eval(next);
+        e = next;
+        c = -d2;
+        if !(l >= stop) {
+            break;
+        }
+    }
+
+    // Leftward from the mode, stopping at the lower limit.
+    let mut e = vm;
+    let mut c = -curv;
+    for _ in 0..MAX_PANELS {
+        if lower.is_some_and(|lo| e <= lo) {
+            break;
+        }
+        let w = panel_width(li, c, e, -1.0);
+        let mut next = e - w;
+        if let Some(lo) = lower {
+            next = next.max(lo);
+        }
+        total += panel(next, e);
+        let (l, _, d2) = li.eval(next);
+        e = next;
+        c = -d2;
+        if !(l >= stop) {
+            break;
+        }
+    }
+    total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gauss_legendre_rule_is_exact_for_polynomials() {
+        // A 10-point rule integrates x^j exactly on [−1, 1] for j ≤ 19.
+        let (x, w) = gauss_legendre();
+        for j in 0..20 {
+            let got: f64 = x.iter().zip(w).map(|(xi, wi)| wi * xi.powi(j)).sum();
+            let want = if j % 2 == 0 {
+                2.0 / (j as f64 + 1.0)
+            } else {
+                0.0
+            };
+            assert!((got - want).abs() < 1e-14, "j = {j}: {got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn density_of_ln_u_integrates_to_one() {
+        // With f ≡ 1 (an exponential shape with σ → 0) the quadrature must
+        // return the total mass of the Gamma(k, k) density: 1.
+        for k in [1u32, 2, 3, 7, 30, 100, 1000] {
+            let kf = f64::from(k);
+            let li = LogIntegrand {
+                k: kf,
+                ln_c: 0.5 * (kf / (2.0 * PI)).ln() - stirling_error(u64::from(k)),
+                shape: Shape::Exponential { sigma: 0.0 },
+                tau: 1.0,
+            };
+            let total = integrate(&li, None, gauss_legendre());
+            assert!((total - 1.0).abs() < 1e-14, "k = {k}: {total}");
+        }
+    }
+
+    #[test]
+    fn piecewise_value_interpolates() {
+        let pts = [(0.0, 1.0), (10.0, 1.0), (20.0, 0.0)];
+        assert_eq!(piecewise_value(&pts, -3.0), 1.0);
+        assert_eq!(piecewise_value(&pts, 10.0), 1.0);
+        assert!((piecewise_value(&pts, 15.0) - 0.5).abs() < 1e-15);
+        assert_eq!(piecewise_value(&pts, 25.0), 0.0);
+    }
 }
