@@ -16,10 +16,19 @@ use std::time::Duration;
 fn open_grid() -> Value {
     let mut rows: Vec<Vec<u8>> = vec![vec![b'.'; 100]; 100];
     rows[0][0] = b'S';
-    for (key, (r, c)) in [(b'A', (10, 10)), (b'B', (30, 70)), (b'C', (60, 20)), (b'D', (80, 90)), (b'E', (99, 99))] {
+    for (key, (r, c)) in [
+        (b'A', (10, 10)),
+        (b'B', (30, 70)),
+        (b'C', (60, 20)),
+        (b'D', (80, 90)),
+        (b'E', (99, 99)),
+    ] {
         rows[r][c] = key;
     }
-    let map: Vec<String> = rows.into_iter().map(|r| String::from_utf8(r).unwrap_or_default()).collect();
+    let map: Vec<String> = rows
+        .into_iter()
+        .map(|r| String::from_utf8(r).unwrap_or_default())
+        .collect();
     json!({"name": "open100", "gridworld": {"map": map, "rewards": {"A": 1, "B": 2, "C": 3, "D": 4, "E": 5}}})
 }
 
@@ -31,7 +40,9 @@ fn bench_build(c: &mut Criterion) {
         ..BuildOptions::default()
     };
     let mut group = c.benchmark_group("build");
-    group.sample_size(10).measurement_time(Duration::from_secs(30));
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(30));
     group.bench_function("open100x100_5goals_64gammas_H1024", |b| {
         b.iter(|| build(black_box(&mdp), "open100", &opts, &|_, _| {}))
     });
@@ -41,7 +52,10 @@ fn bench_build(c: &mut Criterion) {
 fn bench_decide(c: &mut Criterion) {
     let lib = Library::reference();
     let start = lib.resolve_state_text("0,0").unwrap_or(0);
-    let spec = Discount::Horizon { steps: 40.0, deadline: None };
+    let spec = Discount::Horizon {
+        steps: 40.0,
+        deadline: None,
+    };
     let k = Order::Post(30);
     let weights = lib.weights(&spec, k).unwrap_or_default();
     let mut group = c.benchmark_group("decide_fig5");
@@ -56,7 +70,10 @@ fn bench_decide(c: &mut Criterion) {
         b.iter_batched(
             || {
                 steps = steps % 200 + 1;
-                Discount::Horizon { steps: f64::from(steps), deadline: None }
+                Discount::Horizon {
+                    steps: f64::from(steps),
+                    deadline: None,
+                }
             },
             |spec| {
                 let w = lib.weights(&spec, k).unwrap_or_default();
@@ -69,7 +86,11 @@ fn bench_decide(c: &mut Criterion) {
         b.iter_batched(
             || {
                 steps = steps % 200 + 1;
-                Discount::Hyperbolic { rate: 0.01 * f64::from(steps), power: 1.0, deadline: None }
+                Discount::Hyperbolic {
+                    rate: 0.01 * f64::from(steps),
+                    power: 1.0,
+                    deadline: None,
+                }
             },
             |spec| {
                 let w = lib.weights(&spec, k).unwrap_or_default();

@@ -82,7 +82,15 @@ fn main() -> ExitCode {
             horizon,
             k,
             no_timelines,
-        } => run_build(&mdp, &output, policies.as_deref(), gammas, horizon, &k, no_timelines),
+        } => run_build(
+            &mdp,
+            &output,
+            policies.as_deref(),
+            gammas,
+            horizon,
+            &k,
+            no_timelines,
+        ),
         Command::Serve(args) => return fechner::server::serve_command(args),
         Command::Decide {
             library,
@@ -169,19 +177,16 @@ fn run_build(
     Ok(())
 }
 
-fn run_decide(
-    library: &Path,
-    state: &str,
-    discount: &str,
-    k: Option<&str>,
-) -> Result<(), Failure> {
+fn run_decide(library: &Path, state: &str, discount: &str, k: Option<&str>) -> Result<(), Failure> {
     let lib = Library::load(library).map_err(|e| Failure::Input(e.to_string()))?;
     let spec: serde_json::Value = serde_json::from_str(discount)
         .map_err(|e| Failure::Input(format!("--discount: not valid JSON: {e}")))?;
-    let discount = Discount::from_json(&spec, "--discount")
-        .map_err(|e| Failure::Input(e.to_string()))?;
+    let discount =
+        Discount::from_json(&spec, "--discount").map_err(|e| Failure::Input(e.to_string()))?;
     let k = match k {
-        Some(text) => Order::parse(text).map_err(|e| Failure::Input(format!("--k: {}", e.message)))?,
+        Some(text) => {
+            Order::parse(text).map_err(|e| Failure::Input(format!("--k: {}", e.message)))?
+        }
         None => lib.default_k,
     };
     let s = lib.resolve_state_text(state).ok_or_else(|| {

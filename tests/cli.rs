@@ -48,7 +48,11 @@ fn build_and_decide_match_the_demo_vectors() {
     let dir = tempfile::tempdir().unwrap();
     let lib = build_demo(dir.path());
     let vectors: Value = serde_json::from_str(
-        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/demo-gridworld.json")).unwrap(),
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/demo-gridworld.json"
+        ))
+        .unwrap(),
     )
     .unwrap();
     let case = &vectors["cases"][0];
@@ -67,14 +71,18 @@ fn build_and_decide_match_the_demo_vectors() {
             &k,
         ]);
         assert!(o.status.success(), "decide failed: {}", stderr(&o));
-        let got: Value = serde_json::from_slice(&o.stdout).expect("stdout is the decision JSON alone");
+        let got: Value =
+            serde_json::from_slice(&o.stdout).expect("stdout is the decision JSON alone");
         assert_eq!(got["policy"], d["policy"], "{d}");
         assert_eq!(got["state"], d["state"]);
         for v in got["values"].as_array().unwrap() {
             let name = v["policy"].as_str().unwrap();
             let want = d["values"][name].as_f64().unwrap();
             let have = v["value"].as_f64().unwrap();
-            assert!((want - have).abs() <= VALUE_TOLERANCE, "{name}: {have} vs {want} for {d}");
+            assert!(
+                (want - have).abs() <= VALUE_TOLERANCE,
+                "{name}: {have} vs {want} for {d}"
+            );
         }
     }
 }
@@ -84,7 +92,13 @@ fn build_and_decide_match_the_demo_vectors() {
 fn decide_by_index_and_default_k() {
     let dir = tempfile::tempdir().unwrap();
     let lib = build_demo(dir.path());
-    let o = fechner(&["decide", lib.to_str().unwrap(), "0", "--discount", r#"{"kind":"horizon","steps":6}"#]);
+    let o = fechner(&[
+        "decide",
+        lib.to_str().unwrap(),
+        "0",
+        "--discount",
+        r#"{"kind":"horizon","steps":6}"#,
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let got: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(got["state"], json!("0,0"));
@@ -98,7 +112,15 @@ fn decide_by_index_and_default_k() {
 fn decide_in_a_terminal_state() {
     let dir = tempfile::tempdir().unwrap();
     let lib = build_demo(dir.path());
-    let o = fechner(&["decide", lib.to_str().unwrap(), "1,4", "--discount", r#"{"kind":"horizon","steps":6}"#, "--k", "exact"]);
+    let o = fechner(&[
+        "decide",
+        lib.to_str().unwrap(),
+        "1,4",
+        "--discount",
+        r#"{"kind":"horizon","steps":6}"#,
+        "--k",
+        "exact",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let got: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(got["policy"], Value::Null);
@@ -112,7 +134,15 @@ fn build_without_timelines() {
     let dir = tempfile::tempdir().unwrap();
     let mdp = write(dir.path(), "demo.mdp.json", DEMO_MDP);
     let out = dir.path().join("lap.json");
-    let o = fechner(&["build", mdp.to_str().unwrap(), "-o", out.to_str().unwrap(), "--no-timelines", "--gammas", "16"]);
+    let o = fechner(&[
+        "build",
+        mdp.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--no-timelines",
+        "--gammas",
+        "16",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let doc: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert!(doc.get("timelines").is_none());
@@ -126,9 +156,21 @@ fn build_input_errors() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let good = write(d, "good.json", DEMO_MDP);
-    let ragged = write(d, "ragged.json", r#"{"gridworld": {"map": ["S..", ".."], "rewards": {}}}"#);
-    let unknown_char = write(d, "char.json", r#"{"gridworld": {"map": ["S.X"], "rewards": {}}}"#);
-    let no_cell = write(d, "nocell.json", r#"{"gridworld": {"map": ["S.A"], "rewards": {"A": 1, "B": 2}}}"#);
+    let ragged = write(
+        d,
+        "ragged.json",
+        r#"{"gridworld": {"map": ["S..", ".."], "rewards": {}}}"#,
+    );
+    let unknown_char = write(
+        d,
+        "char.json",
+        r#"{"gridworld": {"map": ["S.X"], "rewards": {}}}"#,
+    );
+    let no_cell = write(
+        d,
+        "nocell.json",
+        r#"{"gridworld": {"map": ["S.A"], "rewards": {"A": 1, "B": 2}}}"#,
+    );
     let bad_probs = write(
         d,
         "probs.json",
@@ -139,32 +181,113 @@ fn build_input_errors() {
         "policy.json",
         r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}}, "policies": {"p": {"7": "go"}}}"#,
     );
-    let no_policies = write(d, "nopol.json", r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}}}"#);
+    let no_policies = write(
+        d,
+        "nopol.json",
+        r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}}}"#,
+    );
     let not_json = write(d, "bad.json", "{ not json");
     let out = d.join("out.json");
     let out = out.to_str().unwrap();
+    let missing = d.join("missing.json");
     let cases: Vec<(Vec<&str>, &str)> = vec![
-        (vec!["build", d.join("missing.json").to_str().unwrap(), "-o", out], "cannot read"),
-        (vec!["build", not_json.to_str().unwrap(), "-o", out], "not valid JSON"),
+        (
+            vec!["build", missing.to_str().unwrap(), "-o", out],
+            "cannot read",
+        ),
+        (
+            vec!["build", not_json.to_str().unwrap(), "-o", out],
+            "not valid JSON",
+        ),
         (vec!["build", ragged.to_str().unwrap(), "-o", out], "map"),
-        (vec!["build", unknown_char.to_str().unwrap(), "-o", out], "map"),
+        (
+            vec!["build", unknown_char.to_str().unwrap(), "-o", out],
+            "map",
+        ),
         (vec!["build", no_cell.to_str().unwrap(), "-o", out], "B"),
         (vec!["build", bad_probs.to_str().unwrap(), "-o", out], "sum"),
         (vec!["build", bad_policy.to_str().unwrap(), "-o", out], "7"),
-        (vec!["build", no_policies.to_str().unwrap(), "-o", out], "--policies"),
-        (vec!["build", good.to_str().unwrap(), "-o", out, "--policies", "best"], "--policies"),
-        (vec!["build", good.to_str().unwrap(), "-o", out, "--policies", "optimal:1.5"], "(0, 1)"),
-        (vec!["build", good.to_str().unwrap(), "-o", out, "--policies", "explicit"], "polic"),
-        (vec!["build", good.to_str().unwrap(), "-o", out, "--gammas", "0"], "--gammas"),
-        (vec!["build", good.to_str().unwrap(), "-o", out, "--horizon", "0"], "--horizon"),
-        (vec!["build", good.to_str().unwrap(), "-o", out, "--k", "0"], "--k"),
-        (vec!["build", good.to_str().unwrap(), "-o", out, "--k", "exact", "--no-timelines"], "exact"),
-        (vec!["build", good.to_str().unwrap(), "-o", out, "--gammas", "many"], "invalid value"),
+        (
+            vec!["build", no_policies.to_str().unwrap(), "-o", out],
+            "--policies",
+        ),
+        (
+            vec![
+                "build",
+                good.to_str().unwrap(),
+                "-o",
+                out,
+                "--policies",
+                "best",
+            ],
+            "--policies",
+        ),
+        (
+            vec![
+                "build",
+                good.to_str().unwrap(),
+                "-o",
+                out,
+                "--policies",
+                "optimal:1.5",
+            ],
+            "(0, 1)",
+        ),
+        (
+            vec![
+                "build",
+                good.to_str().unwrap(),
+                "-o",
+                out,
+                "--policies",
+                "explicit",
+            ],
+            "polic",
+        ),
+        (
+            vec!["build", good.to_str().unwrap(), "-o", out, "--gammas", "0"],
+            "--gammas",
+        ),
+        (
+            vec!["build", good.to_str().unwrap(), "-o", out, "--horizon", "0"],
+            "--horizon",
+        ),
+        (
+            vec!["build", good.to_str().unwrap(), "-o", out, "--k", "0"],
+            "--k",
+        ),
+        (
+            vec![
+                "build",
+                good.to_str().unwrap(),
+                "-o",
+                out,
+                "--k",
+                "exact",
+                "--no-timelines",
+            ],
+            "exact",
+        ),
+        (
+            vec![
+                "build",
+                good.to_str().unwrap(),
+                "-o",
+                out,
+                "--gammas",
+                "many",
+            ],
+            "invalid value",
+        ),
     ];
     for (args, needle) in cases {
         let o = fechner(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
-        assert!(stderr(&o).contains(needle), "{args:?}: stderr {:?} lacks {needle:?}", stderr(&o));
+        assert!(
+            stderr(&o).contains(needle),
+            "{args:?}: stderr {:?} lacks {needle:?}",
+            stderr(&o)
+        );
         assert!(!stderr(&o).contains("panicked"), "{args:?}");
     }
 }
@@ -186,24 +309,75 @@ fn decide_input_errors() {
     let dir = tempfile::tempdir().unwrap();
     let lib = build_demo(dir.path());
     let lib = lib.to_str().unwrap();
-    let corrupt = write(dir.path(), "corrupt.json", r#"{"format": "fechner.library/v1", "states": []}"#);
+    let corrupt = write(
+        dir.path(),
+        "corrupt.json",
+        r#"{"format": "fechner.library/v1", "states": []}"#,
+    );
     let horizon = r#"{"kind":"horizon","steps":6}"#;
+    let none = dir.path().join("none.json");
     let cases: Vec<(Vec<&str>, &str)> = vec![
-        (vec!["decide", lib, "9,9", "--discount", horizon], "unknown state"),
-        (vec!["decide", lib, "99", "--discount", horizon], "unknown state"),
+        (
+            vec!["decide", lib, "9,9", "--discount", horizon],
+            "unknown state",
+        ),
+        (
+            vec!["decide", lib, "99", "--discount", horizon],
+            "unknown state",
+        ),
         (vec!["decide", lib, "0,0", "--discount", "{"], "--discount"),
-        (vec!["decide", lib, "0,0", "--discount", r#"{"kind":"exponential","gamma":1.5}"#], "gamma"),
-        (vec!["decide", lib, "0,0", "--discount", r#"{"kind":"sideways"}"#], "kind"),
-        (vec!["decide", lib, "0,0", "--discount", horizon, "--k", "1001"], "--k"),
-        (vec!["decide", lib, "0,0", "--discount", horizon, "--k", "2.5"], "--k"),
-        (vec!["decide", corrupt.to_str().unwrap(), "0,0", "--discount", horizon], "corrupt.json"),
-        (vec!["decide", dir.path().join("none.json").to_str().unwrap(), "0,0", "--discount", horizon], "none.json"),
+        (
+            vec![
+                "decide",
+                lib,
+                "0,0",
+                "--discount",
+                r#"{"kind":"exponential","gamma":1.5}"#,
+            ],
+            "gamma",
+        ),
+        (
+            vec!["decide", lib, "0,0", "--discount", r#"{"kind":"sideways"}"#],
+            "kind",
+        ),
+        (
+            vec!["decide", lib, "0,0", "--discount", horizon, "--k", "1001"],
+            "--k",
+        ),
+        (
+            vec!["decide", lib, "0,0", "--discount", horizon, "--k", "2.5"],
+            "--k",
+        ),
+        (
+            vec![
+                "decide",
+                corrupt.to_str().unwrap(),
+                "0,0",
+                "--discount",
+                horizon,
+            ],
+            "corrupt.json",
+        ),
+        (
+            vec![
+                "decide",
+                none.to_str().unwrap(),
+                "0,0",
+                "--discount",
+                horizon,
+            ],
+            "none.json",
+        ),
         (vec!["decide", lib, "0,0"], "--discount"),
     ];
     for (args, needle) in cases {
         let o = fechner(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
-        assert!(stderr(&o).contains(needle), "{args:?}: stderr {:?} lacks {needle:?}", stderr(&o));
+        assert!(
+            stderr(&o).contains(needle),
+            "{args:?}: stderr {:?} lacks {needle:?}",
+            stderr(&o)
+        );
         assert!(!stderr(&o).contains("panicked"), "{args:?}");
         assert!(o.stdout.is_empty(), "{args:?}: nothing on stdout");
     }
@@ -223,7 +397,11 @@ fn slow_build_reports_progress() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("evaluated 2/2 policies"), "progress on stderr: {:?}", stderr(&o));
+    assert!(
+        stderr(&o).contains("evaluated 2/2 policies"),
+        "progress on stderr: {:?}",
+        stderr(&o)
+    );
     let quiet = fechner(&["build", mdp.to_str().unwrap(), "-o", out.to_str().unwrap()]);
     assert!(quiet.status.success());
     assert!(stderr(&quiet).is_empty(), "{:?}", stderr(&quiet));

@@ -61,11 +61,29 @@ fn stochastic_policy_actions_round_trip() {
     doc["policies"][0]["actions"][0] = json!({"1": 0.25, "3": 0.75});
     let lib = Library::from_json_slice(doc.to_string().as_bytes(), "s.json").unwrap();
     let again = to_value(&lib);
-    assert_eq!(again["policies"][0]["actions"][0], json!({"1": 0.25, "3": 0.75}));
-    let d = lib.decide(0, Order::Post(30), &lib.weights(&Discount::Horizon { steps: 10.0, deadline: None }, Order::Post(30)).unwrap(), None);
+    assert_eq!(
+        again["policies"][0]["actions"][0],
+        json!({"1": 0.25, "3": 0.75})
+    );
+    let d = lib.decide(
+        0,
+        Order::Post(30),
+        &lib.weights(
+            &Discount::Horizon {
+                steps: 10.0,
+                deadline: None,
+            },
+            Order::Post(30),
+        )
+        .unwrap(),
+        None,
+    );
     let j = lib.decision_json(&d);
     assert_eq!(j["values"][0]["action"], json!("right"));
-    assert_eq!(j["values"][0]["action_probs"], json!({"down": 0.25, "right": 0.75}));
+    assert_eq!(
+        j["values"][0]["action_probs"],
+        json!({"down": 0.25, "right": 0.75})
+    );
 }
 
 /// Every kind of invalid file is refused, naming the file and the problem.
@@ -79,33 +97,91 @@ fn invalid_files_are_refused() {
     };
     let cases: Vec<(String, &str)> = vec![
         ("{ not json".into(), "not a valid library document"),
-        (edit(&|d| d["format"] = json!("fechner.library/v0")), "format"),
-        (edit(&|d| d["states"][1] = json!("0,0")), "duplicate state label"),
+        (
+            edit(&|d| d["format"] = json!("fechner.library/v0")),
+            "format",
+        ),
+        (
+            edit(&|d| d["states"][1] = json!("0,0")),
+            "duplicate state label",
+        ),
         (edit(&|d| d["actions"][1] = json!("up")), "duplicate action"),
-        (edit(&|d| d["policies"][1]["name"] = json!("A")), "duplicate policy name"),
-        (edit(&|d| d["policies"][0]["actions"][0] = json!(4)), "out of range"),
-        (edit(&|d| d["policies"][0]["actions"][0] = json!(-1)), "out of range"),
-        (edit(&|d| d["policies"][0]["actions"][0] = json!({"0": 0.5, "1": 0.4})), "sum"),
-        (edit(&|d| d["policies"][0]["actions"][0] = json!("up")), "policies[0].actions[0]"),
-        (edit(&|d| { d["policies"][0]["actions"].as_array_mut().unwrap().pop(); }), "one per state"),
+        (
+            edit(&|d| d["policies"][1]["name"] = json!("A")),
+            "duplicate policy name",
+        ),
+        (
+            edit(&|d| d["policies"][0]["actions"][0] = json!(4)),
+            "out of range",
+        ),
+        (
+            edit(&|d| d["policies"][0]["actions"][0] = json!(-1)),
+            "out of range",
+        ),
+        (
+            edit(&|d| d["policies"][0]["actions"][0] = json!({"0": 0.5, "1": 0.4})),
+            "sum",
+        ),
+        (
+            edit(&|d| d["policies"][0]["actions"][0] = json!("up")),
+            "policies[0].actions[0]",
+        ),
+        (
+            edit(&|d| {
+                d["policies"][0]["actions"].as_array_mut().unwrap().pop();
+            }),
+            "one per state",
+        ),
         (edit(&|d| d["gammas"][0] = json!(1.0)), "gammas[0]"),
-        (edit(&|d| d["gammas"][1] = json!(0.0001)), "strictly increasing"),
-        (edit(&|d| { d["values"][0][0].as_array_mut().unwrap().pop(); }), "ragged"),
-        (edit(&|d| { d["values"].as_array_mut().unwrap().pop(); }), "values"),
+        (
+            edit(&|d| d["gammas"][1] = json!(0.0001)),
+            "strictly increasing",
+        ),
+        (
+            edit(&|d| {
+                d["values"][0][0].as_array_mut().unwrap().pop();
+            }),
+            "ragged",
+        ),
+        (
+            edit(&|d| {
+                d["values"].as_array_mut().unwrap().pop();
+            }),
+            "values",
+        ),
         (edit(&|d| d["values"][0][0][0] = json!("x")), "values"),
         (edit(&|d| d["values"][0][0][0] = json!(null)), "values"),
-        (edit(&|d| d["timelines"]["horizon"] = json!(63)), "timelines.g"),
-        (edit(&|d| d["timelines"]["horizon"] = json!(0)), "timelines.horizon"),
-        (edit(&|d| d["model"]["gridworld"]["map"][0] = json!("S...")), "model"),
-        (edit(&|d| d["model"]["gridworld"]["map"][0] = json!("S..A.")), "model"),
+        (
+            edit(&|d| d["timelines"]["horizon"] = json!(63)),
+            "timelines.g",
+        ),
+        (
+            edit(&|d| d["timelines"]["horizon"] = json!(0)),
+            "timelines.horizon",
+        ),
+        (
+            edit(&|d| d["model"]["gridworld"]["map"][0] = json!("S...")),
+            "model",
+        ),
+        (
+            edit(&|d| d["model"]["gridworld"]["map"][0] = json!("S..A.")),
+            "the state is terminal",
+        ),
         (edit(&|d| d["defaults"]["k"] = json!(0)), "defaults.k"),
         (edit(&|d| d["defaults"]["k"] = json!(1001)), "defaults.k"),
         (edit(&|d| d["extra"] = json!(1)), "unknown field"),
-        (edit(&|d| { d.as_object_mut().unwrap().remove("values"); }), "values"),
+        (
+            edit(&|d| {
+                d.as_object_mut().unwrap().remove("values");
+            }),
+            "values",
+        ),
         ("1e999".into(), "not a valid library document"),
     ];
     for (text, needle) in cases {
-        let err = Library::from_json_slice(text.as_bytes(), "bad-lib.json").unwrap_err();
+        let Err(err) = Library::from_json_slice(text.as_bytes(), "bad-lib.json") else {
+            panic!("accepted a file that should fail with {needle:?}");
+        };
         let msg = err.to_string();
         assert!(msg.starts_with("bad-lib.json: "), "{msg}");
         assert!(msg.contains(needle), "{msg:?} lacks {needle:?}");
@@ -116,7 +192,11 @@ fn invalid_files_are_refused() {
 #[test]
 fn decision_values_are_weighted_sums() {
     let lib = demo_library();
-    let spec = Discount::Hyperbolic { rate: 0.3, power: 1.0, deadline: None };
+    let spec = Discount::Hyperbolic {
+        rate: 0.3,
+        power: 1.0,
+        deadline: None,
+    };
     for k in [Order::Post(1), Order::Post(30), Order::Exact] {
         let w = lib.weights(&spec, k).unwrap();
         assert_eq!(w.len(), lib.horizon);

@@ -21,7 +21,10 @@ fn committed_library_is_a_fresh_build() {
     let mdp: serde_json::Value = serde_json::from_str(&text).unwrap();
     let fresh = build(&mdp, "fig5", &BuildOptions::default(), &|_, _| {}).unwrap();
     let committed = Library::load(&manifest("policies/fig5.json")).unwrap();
-    assert_eq!(fresh, committed, "rebuild policies/fig5.json: fechner build policies/fig5.mdp.json -o policies/fig5.json");
+    assert_eq!(
+        fresh, committed,
+        "rebuild policies/fig5.json: fechner build policies/fig5.mdp.json -o policies/fig5.json"
+    );
     assert_eq!(Library::reference(), committed);
 }
 
@@ -29,7 +32,10 @@ fn committed_library_is_a_fresh_build() {
 /// shrinks by one and the policy is re-selected. Returns the total reward.
 fn run_alg1(lib: &Library, steps: u32, k: Order) -> f64 {
     let mdp = &lib.model.as_ref().unwrap().mdp;
-    let spec = Discount::Horizon { steps: f64::from(steps), deadline: None };
+    let spec = Discount::Horizon {
+        steps: f64::from(steps),
+        deadline: None,
+    };
     let mut s = mdp.start.unwrap();
     let mut total = 0.0;
     for t in 0..u64::from(steps) {
@@ -65,13 +71,16 @@ fn best_reachable(steps: u32) -> f64 {
 fn fig5_exact_reaches_the_best_reward_for_every_horizon() {
     let lib = Library::reference();
     for steps in 1..=60 {
-        assert_eq!(run_alg1(&lib, steps, Order::Exact), best_reachable(steps), "T = {steps}");
+        assert_eq!(
+            run_alg1(&lib, steps, Order::Exact),
+            best_reachable(steps),
+            "T = {steps}"
+        );
     }
 }
 
 /// With k = 30 the timeline is blurred; the fraction of T in 1..60 for which
-/// the agent still reaches the best reward is reported (README), and the
-/// agent never does worse than the nearest reward once one is reachable.
+/// the agent still reaches the best reward is reported (README: 52 of 60).
 #[test]
 fn fig5_k30_fraction() {
     let lib = Library::reference();
@@ -79,5 +88,5 @@ fn fig5_k30_fraction() {
         .filter(|&t| run_alg1(&lib, t, Order::Post(30)) == best_reachable(t))
         .count();
     eprintln!("fig5, k = 30: best reward reached for {hits} of 60 horizons");
-    assert!(hits >= 30, "only {hits} of 60");
+    assert!(hits >= 50, "only {hits} of 60");
 }

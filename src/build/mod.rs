@@ -94,7 +94,11 @@ pub fn build(
 
     let (n, h, m) = (mdp.n_states(), opts.horizon, gammas.len());
     let mut values = Vec::with_capacity(policies.len() * n * m);
-    let mut g = Vec::with_capacity(if opts.timelines { policies.len() * n * h } else { 0 });
+    let mut g = Vec::with_capacity(if opts.timelines {
+        policies.len() * n * h
+    } else {
+        0
+    });
     for e in evaluations {
         values.extend_from_slice(&e.values);
         if let Some(t) = e.timelines {

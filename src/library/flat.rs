@@ -147,7 +147,13 @@ mod tests {
     /// Ragged arrays, wrong depth and non-numbers are refused.
     #[test]
     fn refuses_bad_shapes() {
-        for bad in ["[[[1,2],[3]]]", "[[1,2]]", "[[[1,\"x\"]]]", "[[[1,null]]]", "[[[[1]]]]"] {
+        for bad in [
+            "[[[1,2],[3]]]",
+            "[[1,2]]",
+            "[[[1,\"x\"]]]",
+            "[[[1,null]]]",
+            "[[[[1]]]]",
+        ] {
             assert!(serde_json::from_str::<Flat3>(bad).is_err(), "{bad}");
         }
     }

@@ -156,8 +156,18 @@ impl Library {
             source: source.to_string(),
             problem,
         };
-        let raw: file::RawLibrary =
-            serde_json::from_slice(bytes).map_err(|e| fail(format!("not a valid library document: {e}")))?;
+        let mut de = serde_json::Deserializer::from_slice(bytes);
+        let raw: file::RawLibrary = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            if path.is_empty() || path == "." {
+                fail(format!("not a valid library document: {inner}"))
+            } else {
+                fail(format!("not a valid library document: {path}: {inner}"))
+            }
+        })?;
+        de.end()
+            .map_err(|e| fail(format!("not a valid library document: {e}")))?;
         Library::from_raw(raw).map_err(|e| fail(e.to_string()))
     }
 
@@ -207,7 +217,10 @@ impl Library {
             if rp.actions.len() != n {
                 return Err(InputError::new(
                     format!("policies[{i}].actions"),
-                    format!("has {} entries, expected one per state ({n})", rp.actions.len()),
+                    format!(
+                        "has {} entries, expected one per state ({n})",
+                        rp.actions.len()
+                    ),
                 ));
             }
             let actions = rp
@@ -224,7 +237,10 @@ impl Library {
         let p = policies.len();
         let m = raw.gammas.len();
         if m == 0 {
-            return Err(InputError::new("gammas", "must list at least one discount factor"));
+            return Err(InputError::new(
+                "gammas",
+                "must list at least one discount factor",
+            ));
         }
         for (j, &g) in raw.gammas.iter().enumerate() {
             if !(g > 0.0 && g < 1.0) {
@@ -250,7 +266,12 @@ impl Library {
                         format!("must be in 1..={MAX_HORIZON}, got {}", t.horizon),
                     ));
                 }
-                check_shape("timelines.g", &t.g, [p, n, t.horizon], "[policy][state][tau]")?;
+                check_shape(
+                    "timelines.g",
+                    &t.g,
+                    [p, n, t.horizon],
+                    "[policy][state][tau]",
+                )?;
                 Some(Timelines {
                     horizon: t.horizon,
                     g: t.g.data,
@@ -260,9 +281,8 @@ impl Library {
         let model = match raw.model {
             None => None,
             Some(document) => {
-                let mdp = Mdp::from_json(&document).map_err(|e| {
-                    InputError::new(join_path("model", &e.path), e.message)
-                })?;
+                let mdp = Mdp::from_json(&document)
+                    .map_err(|e| InputError::new(join_path("model", &e.path), e.message))?;
                 if mdp.states != raw.states {
                     return Err(InputError::new(
                         "model",
@@ -275,6 +295,7 @@ impl Library {
                         "the model's actions differ from the library's actions",
                     ));
                 }
+                check_policies_fit_model(&policies, &mdp)?;
                 Some(Model { document, mdp })
             }
         };
@@ -484,7 +505,10 @@ impl Library {
         subset: Option<&[usize]>,
     ) -> Decision {
         let values: Vec<(usize, f64)> = match subset {
-            Some(s) => s.iter().map(|&p| (p, self.value(state, p, weights))).collect(),
+            Some(s) => s
+                .iter()
+                .map(|&p| (p, self.value(state, p, weights)))
+                .collect(),
             None => (0..self.policies.len())
                 .map(|p| (p, self.value(state, p, weights)))
                 .collect(),
@@ -520,7 +544,10 @@ impl Library {
                 .and_then(|p| self.policies[p].actions[d.state].most_probable())
                 .map_or(Value::Null, |a| json!(self.actions[a])),
         );
-        out.insert("value".into(), chosen_value.map_or(Value::Null, |v| json!(v)));
+        out.insert(
+            "value".into(),
+            chosen_value.map_or(Value::Null, |v| json!(v)),
+        );
         out.insert("k".into(), d.k.to_json());
         let values = d
             .values
@@ -657,6 +684,37 @@ fn join_path(prefix: &str, path: &str) -> String {
     }
 }
 
+/// Every action a policy takes must be available in the model at that state.
+fn check_policies_fit_model(policies: &[Policy], mdp: &Mdp) -> Result<(), InputError> {
+    for (i, p) in policies.iter().enumerate() {
+        for (s, a) in p.actions.iter().enumerate() {
+            let taken: &[(usize, f64)] = match a {
+                Action::None => &[],
+                Action::Det(a) => &[(*a, 1.0)][..],
+                Action::Stochastic(d) => d,
+            };
+            for &(a, _) in taken {
+                if mdp.transitions[s][a].is_none() {
+                    return Err(InputError::new(
+                        format!("policies[{i}].actions[{s}]"),
+                        format!(
+                            "takes {:?} in state {:?}, where the model has no such action{}",
+                            mdp.actions[a],
+                            mdp.states[s],
+                            if mdp.terminal[s] {
+                                " (the state is terminal)"
+                            } else {
+                                ""
+                            }
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 fn check_shape(
     field: &str,
     array: &Flat3,
@@ -681,7 +739,10 @@ fn action_json(a: &Action) -> Value {
         Action::None => Value::Null,
         Action::Det(i) => json!(i),
         Action::Stochastic(dist) => {
-            let m: Map<String, Value> = dist.iter().map(|&(i, p)| (i.to_string(), json!(p))).collect();
+            let m: Map<String, Value> = dist
+                .iter()
+                .map(|&(i, p)| (i.to_string(), json!(p)))
+                .collect();
             Value::Object(m)
         }
     }
@@ -711,12 +772,17 @@ fn parse_action(v: &Value, n_actions: usize, path: &str) -> Result<Action, Input
                     .ok()
                     .filter(|&i| i < n_actions)
                     .ok_or_else(|| {
-                        InputError::new(&sub, format!("action index {key:?} is out of range 0..{n_actions}"))
+                        InputError::new(
+                            &sub,
+                            format!("action index {key:?} is out of range 0..{n_actions}"),
+                        )
                     })?;
                 let p = p
                     .as_f64()
                     .filter(|p| p.is_finite() && *p >= 0.0 && *p <= 1.0 + PROBABILITY_SUM_TOLERANCE)
-                    .ok_or_else(|| InputError::new(&sub, "probability must be a number in [0, 1]"))?;
+                    .ok_or_else(|| {
+                        InputError::new(&sub, "probability must be a number in [0, 1]")
+                    })?;
                 if dist.iter().any(|&(b, _)| b == a) {
                     return Err(InputError::new(&sub, "action listed twice"));
                 }
@@ -728,7 +794,9 @@ fn parse_action(v: &Value, n_actions: usize, path: &str) -> Result<Action, Input
             if (total - 1.0).abs() > PROBABILITY_SUM_TOLERANCE {
                 return Err(InputError::new(
                     path,
-                    format!("probabilities sum to {total}, not 1 (within {PROBABILITY_SUM_TOLERANCE})"),
+                    format!(
+                        "probabilities sum to {total}, not 1 (within {PROBABILITY_SUM_TOLERANCE})"
+                    ),
                 ));
             }
             dist.sort_by_key(|&(a, _)| a);
