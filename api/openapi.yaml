@@ -1,0 +1,1226 @@
+openapi: 3.1.0
+jsonSchemaDialect: https://json-schema.org/draft/2020-12/schema
+info:
+  title: fechner
+  version: 0.1.0
+  summary: Decisions under any discount function, from a library of pre-evaluated policies.
+  description: |
+    A policy library holds, for every policy and state, the values of the policy for a
+    spectrum of discount factors (and, for exact libraries, the timeline of expected reward).
+    A client sends a state and a discount spec and receives the policy of largest value at
+    that state under that spec, and its action. The spec may change on every call.
+
+    Defaults and limits:
+
+    - `k` (the Post order of the inversion): the library's `default_k` when omitted;
+      an integer from 1 to the library's `max_k` (at most 1000), or `"exact"` on libraries
+      with exact timelines.
+    - Timeline `points`: 64 by default, from 2 to 4096.
+    - Request bodies: at most 1 MiB, 16 MiB for `/decide/batch` (413 beyond).
+    - A batch holds at most 10 000 requests (422 beyond).
+    - Open episodes: the maximum number and the idle timeout after which an episode is
+      forgotten are configurable, see README.
+
+    Errors are RFC 9457 problem details (`application/problem+json`). Every response carries
+    an `x-request-id` header: the client's own, if the request had one.
+  license:
+    name: MIT OR Apache-2.0
+    identifier: MIT OR Apache-2.0
+servers:
+  - url: http://127.0.0.1:8080
+    description: a local `fechner serve`
+tags:
+  - name: health
+    description: Liveness, readiness and metrics.
+  - name: libraries
+    description: The policy libraries being served.
+  - name: decisions
+    description: One decision, or many, for a state and a discount spec.
+  - name: episodes
+    description: Server-side episodes that shift the spec with time (Algorithm 1).
+  - name: rollouts
+    description: Whole episodes run inside the server on a library's model.
+  - name: admin
+    description: Operations that need the admin token.
+
+paths:
+  /healthz:
+    parameters:
+      - $ref: '#/components/parameters/RequestIdHeader'
+    get:
+      tags: [health]
+      operationId: healthz
+      summary: Liveness
+      description: 200 while the process runs.
+      responses:
+        '200':
+          description: The process is running.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
+              example: {status: ok}
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+
+  /readyz:
+    parameters:
+      - $ref: '#/components/parameters/RequestIdHeader'
+    get:
+      tags: [health]
+      operationId: readyz
+      summary: Readiness
+      description: 200 once the libraries are loaded, 503 before.
+      responses:
+        '200':
+          description: The libraries are loaded.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
+              example: {status: ok}
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
+  /metrics:
+    parameters:
+      - $ref: '#/components/parameters/RequestIdHeader'
+    get:
+      tags: [health]
+      operationId: metrics
+      summary: Prometheus metrics
+      description: |
+        The Prometheus text exposition format: requests, latencies, decisions by library,
+        errors by kind.
+      responses:
+        '200':
+          description: Metrics in the Prometheus text format (version 0.0.4).
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            text/plain:
+              schema:
+                type: string
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+
+  /openapi.json:
+    parameters:
+      - $ref: '#/components/parameters/RequestIdHeader'
+    get:
+      tags: [health]
+      operationId: openapi
+      summary: This document
+      description: This document as JSON (the same as `api/openapi.yaml`).
+      responses:
+        '200':
+          description: The OpenAPI document.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [openapi, info, paths]
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+
+  /v1/libraries:
+    parameters:
+      - $ref: '#/components/parameters/RequestIdHeader'
+    get:
+      tags: [libraries]
+      operationId: listLibraries
+      summary: The libraries being served
+      responses:
+        '200':
+          description: One summary per library, ordered by id.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/LibraryList'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
+  /v1/libraries/{id}:
+    parameters:
+      - $ref: '#/components/parameters/LibraryId'
+      - $ref: '#/components/parameters/RequestIdHeader'
+    get:
+      tags: [libraries]
+      operationId: getLibrary
+      summary: One library's summary
+      responses:
+        '200':
+          description: The summary.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/LibrarySummary'
+              example:
+                id: fig5
+                name: fig5
+                states: 25
+                policies: [A, B, C, D, E]
+                actions: [up, down, left, right]
+                gammas: 64
+                horizon: 256
+                timeline_source: exact
+                has_model: true
+                default_k: 30
+                max_k: 1000
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
+  /v1/libraries/{id}/decide:
+    parameters:
+      - $ref: '#/components/parameters/LibraryId'
+      - $ref: '#/components/parameters/RequestIdHeader'
+    post:
+      tags: [decisions]
+      operationId: decide
+      summary: One decision
+      description: |
+        The values of the library's policies (or of the subset given) at `state` under
+        `discount` with order `k`, and the policy of largest value among those that act
+        there, with its action. Ties: values within 1e-9·(1 + |largest|) of the largest are
+        tied and the policy listed first wins.
+      requestBody:
+        required: true
+        description: At most 1 MiB.
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/DecideRequest'
+            examples:
+              horizon:
+                summary: Rewards within 20 steps, the library's default k
+                value:
+                  state: '0,0'
+                  discount: {kind: horizon, steps: 20}
+              hyperbolic:
+                summary: Hyperbolic discounting, nothing after step 30, k = 50, two policies
+                value:
+                  state: 0
+                  discount: {kind: hyperbolic, rate: 0.2, power: 1.0, deadline: 30}
+                  k: 50
+                  policies: [A, C]
+                  id: req-17
+              exact:
+                summary: A mixture on the undistorted timeline
+                value:
+                  state: '0,0'
+                  k: exact
+                  discount:
+                    kind: mixture
+                    terms:
+                      - {weight: 0.7, discount: {kind: exponential, gamma: 0.95}}
+                      - {weight: 0.3, discount: {kind: window, from: 10, to: 50}}
+      responses:
+        '200':
+          description: The decision.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Decision'
+              example:
+                state: '0,0'
+                policy: B
+                action: right
+                value: 1.93
+                k: 30
+                values:
+                  - {policy: A, value: 0.99, action: up}
+                  - {policy: B, value: 1.93, action: right}
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
+  /v1/libraries/{id}/decide/batch:
+    parameters:
+      - $ref: '#/components/parameters/LibraryId'
+      - $ref: '#/components/parameters/RequestIdHeader'
+    post:
+      tags: [decisions]
+      operationId: decideBatch
+      summary: Many decisions
+      description: |
+        One result per request, in request order: a decision, or `{"error": problem}` for a
+        request that fails (with its `id`, if it had one). A failing item does not fail the
+        batch.
+      requestBody:
+        required: true
+        description: At most 16 MiB and 10 000 requests.
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/BatchRequest'
+            example:
+              requests:
+                - {id: 1, state: '0,0', discount: {kind: horizon, steps: 20}}
+                - {id: 2, state: '0,0', discount: {kind: horizon, steps: 5}}
+                - {id: 3, state: '0,0', discount: {kind: exponential, gamma: 1.5}}
+      responses:
+        '200':
+          description: The results, in request order.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/BatchResponse'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
+  /v1/libraries/{id}/timeline:
+    parameters:
+      - $ref: '#/components/parameters/LibraryId'
+      - $ref: '#/components/parameters/RequestIdHeader'
+    get:
+      tags: [libraries]
+      operationId: timeline
+      summary: A policy's timeline at a state
+      description: |
+        The Post-k timeline g̃_k(τ*) at τ*_i = H^(i/(N−1)), i = 0..N−1 (H the library's
+        horizon, N = `points`); with `k=exact`, the exact timeline g(τ) at τ = 1..H
+        (`points` is then ignored; 422 on a Laplace-only library).
+      parameters:
+        - name: state
+          in: query
+          required: true
+          description: A state label, or else a state index.
+          schema:
+            type: string
+            minLength: 1
+          example: '0,0'
+        - name: policy
+          in: query
+          required: true
+          description: A policy name.
+          schema:
+            type: string
+            minLength: 1
+          example: A
+        - name: k
+          in: query
+          required: false
+          description: An integer from 1 to `max_k`, or `exact`. Default the library's `default_k`.
+          schema:
+            $ref: '#/components/schemas/K'
+        - name: points
+          in: query
+          required: false
+          description: Number of τ* points N.
+          schema:
+            type: integer
+            minimum: 2
+            maximum: 4096
+            default: 64
+      responses:
+        '200':
+          description: The timeline.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Timeline'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
+  /v1/libraries/{id}/episodes:
+    parameters:
+      - $ref: '#/components/parameters/LibraryId'
+      - $ref: '#/components/parameters/RequestIdHeader'
+    post:
+      tags: [episodes]
+      operationId: createEpisode
+      summary: Start an episode
+      description: |
+        Starts an episode at step t = 0 with this spec and returns the first decision. The
+        episode keeps the library it started on, across reloads, until it is deleted or
+        has been idle for the configured timeout (see README).
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/EpisodeCreateRequest'
+            example:
+              state: '0,0'
+              discount: {kind: horizon, steps: 20}
+      responses:
+        '201':
+          description: The episode and its decision at t = 0.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/EpisodeCreateResponse'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+        '503':
+          description: |
+            The maximum number of open episodes is reached (configurable, see README), or
+            the service is not ready.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+
+  /v1/episodes/{id}/step:
+    parameters:
+      - $ref: '#/components/parameters/EpisodeId'
+      - $ref: '#/components/parameters/RequestIdHeader'
+    post:
+      tags: [episodes]
+      operationId: stepEpisode
+      summary: Advance an episode one step
+      description: |
+        Advances the episode to step t + 1 and decides at the given state under the spec
+        shifted to that step: a horizon's steps become max(T − t, 0), a window's bounds
+        max(a − t, 0) and b − t, piecewise points move left by t, a deadline becomes
+        max(D − t, 0); exponential and hyperbolic shapes stay. Shifted specs are never
+        rejected.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/EpisodeStepRequest'
+            example: {state: '0,1'}
+      responses:
+        '200':
+          description: The episode's new step and its decision.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/EpisodeStepResponse'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+
+  /v1/episodes/{id}:
+    parameters:
+      - $ref: '#/components/parameters/EpisodeId'
+      - $ref: '#/components/parameters/RequestIdHeader'
+    delete:
+      tags: [episodes]
+      operationId: deleteEpisode
+      summary: End an episode
+      responses:
+        '204':
+          description: The episode is ended and forgotten.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+
+  /v1/libraries/{id}/rollout:
+    parameters:
+      - $ref: '#/components/parameters/LibraryId'
+      - $ref: '#/components/parameters/RequestIdHeader'
+    post:
+      tags: [rollouts]
+      operationId: rollout
+      summary: Run an episode on the library's model
+      description: |
+        Algorithm 1 run inside the server on the library's model: at every step the spec is
+        shifted and the policy re-selected. The run stops at a terminal state or where no
+        policy acts (`terminated: false`), or after `max_steps`. 422 for a library without a
+        model.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/RolloutRequest'
+            example:
+              state: '0,0'
+              discount: {kind: horizon, steps: 20}
+              k: exact
+              seed: 7
+      responses:
+        '200':
+          description: The steps taken.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Rollout'
+              example:
+                steps:
+                  - {t: 0, state: '0,0', policy: B, action: right, reward: 0.0}
+                  - {t: 1, state: '0,1', policy: B, action: right, reward: 2.0}
+                total_reward: 2.0
+                terminated: true
+                final_state: '0,2'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
+  /admin/reload:
+    parameters:
+      - $ref: '#/components/parameters/RequestIdHeader'
+    post:
+      tags: [admin]
+      operationId: reload
+      summary: Re-read the libraries
+      description: |
+        Re-reads the policies directory (SIGHUP does the same). Needs
+        `Authorization: Bearer $FECHNER_ADMIN_TOKEN`; when that variable is unset the route
+        is disabled and answers 404. Open episodes keep the library they started on. A
+        directory that fails to load leaves the libraries being served as they were (422).
+      security:
+        - bearerAuth: []
+      responses:
+        '200':
+          description: The libraries now served.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/LibraryList'
+        '401':
+          $ref: '#/components/responses/Unauthorized'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+
+components:
+  securitySchemes:
+    bearerAuth:
+      type: http
+      scheme: bearer
+      description: The value of `FECHNER_ADMIN_TOKEN` in the server's environment.
+
+  headers:
+    RequestId:
+      description: "The request's id (the client's `x-request-id`, if it sent one, else a new one)."
+      required: true
+      schema:
+        type: string
+        minLength: 1
+
+  parameters:
+    RequestIdHeader:
+      name: x-request-id
+      in: header
+      required: false
+      description: An id for this request, echoed in the response's `x-request-id` and logs.
+      schema:
+        type: string
+        minLength: 1
+    LibraryId:
+      name: id
+      in: path
+      required: true
+      description: A library id (the stem of its file; `fig5` for the built-in library).
+      schema:
+        type: string
+        minLength: 1
+      example: fig5
+    EpisodeId:
+      name: id
+      in: path
+      required: true
+      description: An episode id, as returned by `POST /v1/libraries/{id}/episodes`.
+      schema:
+        $ref: '#/components/schemas/EpisodeId'
+
+  responses:
+    BadRequest:
+      description: Malformed JSON or an unparseable query string.
+      headers:
+        x-request-id:
+          $ref: '#/components/headers/RequestId'
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+    Unauthorized:
+      description: A missing or wrong admin token.
+      headers:
+        x-request-id:
+          $ref: '#/components/headers/RequestId'
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+    NotFound:
+      description: |
+        An unknown library, episode or path (and the admin routes when no admin token is
+        configured).
+      headers:
+        x-request-id:
+          $ref: '#/components/headers/RequestId'
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+    MethodNotAllowed:
+      description: The path exists but does not take this method.
+      headers:
+        x-request-id:
+          $ref: '#/components/headers/RequestId'
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+    PayloadTooLarge:
+      description: The body is larger than 1 MiB (16 MiB for a batch).
+      headers:
+        x-request-id:
+          $ref: '#/components/headers/RequestId'
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+    UnsupportedMediaType:
+      description: |
+        The body is not `application/json`; the detail says how to send it
+        (`curl --json` or `-H 'content-type: application/json'`).
+      headers:
+        x-request-id:
+          $ref: '#/components/headers/RequestId'
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+    Unprocessable:
+      description: |
+        Well-formed but invalid: an unknown state or policy, a spec out of range, a k out of
+        range, more than 10 000 batch items, a rollout on a library without a model.
+      headers:
+        x-request-id:
+          $ref: '#/components/headers/RequestId'
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+    Unavailable:
+      description: The libraries are not loaded yet, or the service is overloaded; retry later.
+      headers:
+        x-request-id:
+          $ref: '#/components/headers/RequestId'
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+
+  schemas:
+    Problem:
+      description: |
+        RFC 9457 problem details. `detail` says what to fix, naming the offending field as
+        a JSON path where there is one (e.g. `discount.terms[1].discount.rate`). Other
+        members may be added as RFC 9457 allows.
+      type: object
+      required: [type, title, status, detail]
+      properties:
+        type:
+          type: string
+          minLength: 1
+          description: A URI reference identifying the kind of problem (`about:blank` allowed).
+        title:
+          type: string
+          minLength: 1
+          description: A short summary of the kind of problem.
+        status:
+          type: integer
+          minimum: 400
+          maximum: 599
+          description: The HTTP status code.
+        detail:
+          type: string
+          minLength: 1
+          description: What is wrong with this request and how to fix it.
+      examples:
+        - type: about:blank
+          title: Unprocessable Content
+          status: 422
+          detail: 'discount.gamma: must be in (0, 1), got 1.5'
+
+    Health:
+      type: object
+      required: [status]
+      additionalProperties: false
+      properties:
+        status:
+          const: ok
+
+    K:
+      description: |
+        The Post order of the inversion: an integer from 1 to 1000 (a library answers up to
+        its `max_k`), or `"exact"` for values on the undistorted timeline (libraries with
+        exact timelines only).
+      oneOf:
+        - type: integer
+          minimum: 1
+          maximum: 1000
+        - const: exact
+
+    State:
+      description: A state label (a string), or a state index (an integer).
+      oneOf:
+        - type: string
+          minLength: 1
+        - type: integer
+          minimum: 0
+
+    EpisodeId:
+      description: An opaque episode id; pass it back unchanged.
+      type: string
+      minLength: 1
+
+    Deadline:
+      description: |
+        Optional deadline D: the discount function is multiplied by 1 on [0, D] and 0 after
+        (Algorithm 1's separate horizon).
+      type: number
+      minimum: 0
+
+    Discount:
+      description: |
+        A discount function f(τ*) ≥ 0. Unknown kinds or fields, NaN and out-of-range numbers
+        are refused with 422.
+      oneOf:
+        - $ref: '#/components/schemas/ExponentialDiscount'
+        - $ref: '#/components/schemas/HyperbolicDiscount'
+        - $ref: '#/components/schemas/HorizonDiscount'
+        - $ref: '#/components/schemas/WindowDiscount'
+        - $ref: '#/components/schemas/PiecewiseDiscount'
+        - $ref: '#/components/schemas/MixtureDiscount'
+
+    ExponentialDiscount:
+      description: f = γ^τ*.
+      type: object
+      required: [kind, gamma]
+      additionalProperties: false
+      properties:
+        kind:
+          const: exponential
+        gamma:
+          type: number
+          exclusiveMinimum: 0
+          exclusiveMaximum: 1
+        deadline:
+          $ref: '#/components/schemas/Deadline'
+      examples:
+        - {kind: exponential, gamma: 0.95}
+
+    HyperbolicDiscount:
+      description: f = (1 + rate·τ*)^(−power).
+      type: object
+      required: [kind, rate]
+      additionalProperties: false
+      properties:
+        kind:
+          const: hyperbolic
+        rate:
+          type: number
+          exclusiveMinimum: 0
+        power:
+          type: number
+          exclusiveMinimum: 0
+          default: 1
+        deadline:
+          $ref: '#/components/schemas/Deadline'
+      examples:
+        - {kind: hyperbolic, rate: 0.2, power: 1.0}
+
+    HorizonDiscount:
+      description: f = 1 on [0, steps] and 0 after (steps = 0 makes every value 0).
+      type: object
+      required: [kind, steps]
+      additionalProperties: false
+      properties:
+        kind:
+          const: horizon
+        steps:
+          type: integer
+          minimum: 0
+        deadline:
+          $ref: '#/components/schemas/Deadline'
+      examples:
+        - {kind: horizon, steps: 40}
+
+    WindowDiscount:
+      description: f = 1 on (from, to] and 0 elsewhere; `to` omitted or null is ∞. `from` < `to`.
+      type: object
+      required: [kind, from]
+      additionalProperties: false
+      properties:
+        kind:
+          const: window
+        from:
+          type: number
+          minimum: 0
+        to:
+          type: [number, 'null']
+          exclusiveMinimum: 0
+        deadline:
+          $ref: '#/components/schemas/Deadline'
+      examples:
+        - {kind: window, from: 10, to: 50}
+
+    PiecewiseDiscount:
+      description: |
+        Linear between points [τ*, f], τ* strictly increasing, f ≥ 0; the first value is held
+        before the first point and the last after the last.
+      type: object
+      required: [kind, points]
+      additionalProperties: false
+      properties:
+        kind:
+          const: piecewise
+        points:
+          type: array
+          minItems: 1
+          maxItems: 256
+          items:
+            type: array
+            minItems: 2
+            maxItems: 2
+            prefixItems:
+              - type: number
+                description: τ*
+              - type: number
+                minimum: 0
+                description: f(τ*)
+        deadline:
+          $ref: '#/components/schemas/Deadline'
+      examples:
+        - {kind: piecewise, points: [[0, 1], [10, 1], [20, 0]]}
+
+    MixtureDiscount:
+      description: Σ weight·f over 1 to 16 terms; mixtures nest at most 4 deep.
+      type: object
+      required: [kind, terms]
+      additionalProperties: false
+      properties:
+        kind:
+          const: mixture
+        terms:
+          type: array
+          minItems: 1
+          maxItems: 16
+          items:
+            $ref: '#/components/schemas/MixtureTerm'
+      examples:
+        - kind: mixture
+          terms:
+            - {weight: 0.7, discount: {kind: exponential, gamma: 0.95}}
+            - {weight: 0.3, discount: {kind: horizon, steps: 10}}
+
+    MixtureTerm:
+      type: object
+      required: [weight, discount]
+      additionalProperties: false
+      properties:
+        weight:
+          type: number
+          minimum: 0
+        discount:
+          $ref: '#/components/schemas/Discount'
+
+    DecideRequest:
+      type: object
+      required: [state, discount]
+      properties:
+        state:
+          $ref: '#/components/schemas/State'
+        discount:
+          $ref: '#/components/schemas/Discount'
+        k:
+          $ref: '#/components/schemas/K'
+        policies:
+          description: Decide among these policies only (by name); `values` then lists them in library order.
+          type: array
+          minItems: 1
+          items:
+            type: string
+            minLength: 1
+        id:
+          description: Any JSON value, echoed in the decision (useful in batches).
+
+    PolicyValue:
+      type: object
+      required: [policy, value, action]
+      additionalProperties: false
+      properties:
+        policy:
+          type: string
+        value:
+          type: number
+          description: The policy's value at the state under the spec.
+        action:
+          type: [string, 'null']
+          description: |
+            The policy's action at the state (its most probable one for a stochastic policy,
+            the first on a tie); null where it takes none.
+        action_probs:
+          description: A stochastic policy's action distribution at the state.
+          type: object
+          additionalProperties:
+            type: number
+            minimum: 0
+            maximum: 1
+
+    Decision:
+      type: object
+      required: [state, policy, action, value, k, values]
+      additionalProperties: false
+      properties:
+        state:
+          type: string
+          description: The state's label.
+        policy:
+          type: [string, 'null']
+          description: The chosen policy; null in a terminal state or where no policy acts.
+        action:
+          type: [string, 'null']
+          description: The chosen policy's action; null when `policy` is.
+        value:
+          type: [number, 'null']
+          description: The chosen policy's value; null when `policy` is.
+        k:
+          $ref: '#/components/schemas/K'
+        values:
+          type: array
+          description: Every policy's value, in library order (only the subset, if one was given).
+          items:
+            $ref: '#/components/schemas/PolicyValue'
+        id:
+          description: The request's `id`, when it had one.
+
+    BatchRequest:
+      type: object
+      required: [requests]
+      properties:
+        requests:
+          type: array
+          maxItems: 10000
+          items:
+            $ref: '#/components/schemas/DecideRequest'
+
+    BatchError:
+      type: object
+      required: [error]
+      additionalProperties: false
+      properties:
+        error:
+          $ref: '#/components/schemas/Problem'
+        id:
+          description: The request's `id`, when it had one.
+
+    BatchResponse:
+      type: object
+      required: [results]
+      additionalProperties: false
+      properties:
+        results:
+          type: array
+          maxItems: 10000
+          items:
+            oneOf:
+              - $ref: '#/components/schemas/Decision'
+              - $ref: '#/components/schemas/BatchError'
+
+    LibrarySummary:
+      type: object
+      required: [id, name, states, policies, actions, gammas, horizon, timeline_source, has_model, default_k, max_k]
+      additionalProperties: false
+      properties:
+        id:
+          type: string
+          minLength: 1
+          description: The library's id (its file stem).
+        name:
+          type: string
+          description: The file's `name`.
+        states:
+          type: integer
+          minimum: 1
+          description: Number of states.
+        policies:
+          type: array
+          minItems: 1
+          items:
+            type: string
+          description: Policy names, in library order.
+        actions:
+          type: array
+          items:
+            type: string
+          description: Action names.
+        gammas:
+          type: integer
+          minimum: 1
+          description: Number of discount factors the values were sampled at.
+        horizon:
+          type: integer
+          minimum: 1
+          description: H, the timeline range.
+        timeline_source:
+          enum: [exact, laplace]
+          description: '`exact`: stored timelines; `laplace`: timelines obtained by inverting the values.'
+        has_model:
+          type: boolean
+          description: Whether the library has a model (rollouts need one).
+        default_k:
+          $ref: '#/components/schemas/K'
+        max_k:
+          type: integer
+          minimum: 1
+          maximum: 1000
+          description: The largest k answered (1000 for exact libraries).
+
+    LibraryList:
+      type: object
+      required: [libraries]
+      additionalProperties: false
+      properties:
+        libraries:
+          type: array
+          items:
+            $ref: '#/components/schemas/LibrarySummary'
+
+    Timeline:
+      type: object
+      required: [state, policy, k, tau, g]
+      additionalProperties: false
+      properties:
+        state:
+          type: string
+          description: The state's label.
+        policy:
+          type: string
+        k:
+          $ref: '#/components/schemas/K'
+        tau:
+          type: array
+          minItems: 1
+          items:
+            type: number
+            exclusiveMinimum: 0
+          description: τ* (Post-k) or τ = 1..H (`k = exact`), increasing.
+        g:
+          type: array
+          minItems: 1
+          items:
+            type: number
+          description: The timeline at each `tau`.
+
+    EpisodeCreateRequest:
+      type: object
+      required: [state, discount]
+      properties:
+        state:
+          $ref: '#/components/schemas/State'
+        discount:
+          $ref: '#/components/schemas/Discount'
+        k:
+          $ref: '#/components/schemas/K'
+
+    Episode:
+      type: object
+      required: [episode, t, decision]
+      additionalProperties: false
+      properties:
+        episode:
+          $ref: '#/components/schemas/EpisodeId'
+        t:
+          type: integer
+          minimum: 0
+          description: The step the decision is for.
+        decision:
+          $ref: '#/components/schemas/Decision'
+
+    EpisodeCreateResponse:
+      allOf:
+        - $ref: '#/components/schemas/Episode'
+        - properties:
+            t:
+              const: 0
+
+    EpisodeStepRequest:
+      type: object
+      required: [state]
+      properties:
+        state:
+          $ref: '#/components/schemas/State'
+
+    EpisodeStepResponse:
+      allOf:
+        - $ref: '#/components/schemas/Episode'
+        - properties:
+            t:
+              minimum: 1
+
+    RolloutRequest:
+      type: object
+      required: [state, discount]
+      properties:
+        state:
+          $ref: '#/components/schemas/State'
+        discount:
+          $ref: '#/components/schemas/Discount'
+        k:
+          $ref: '#/components/schemas/K'
+        max_steps:
+          type: integer
+          minimum: 1
+          maximum: 100000
+          description: |
+            Default: a horizon's steps, a window's end, a deadline, else the library's
+            horizon H (at most 100 000).
+        seed:
+          type: integer
+          minimum: 0
+          default: 0
+          description: Makes a run reproducible (within one implementation).
+
+    RolloutStep:
+      type: object
+      required: [t, state, policy, action, reward]
+      additionalProperties: false
+      properties:
+        t:
+          type: integer
+          minimum: 0
+        state:
+          type: string
+          description: The state's label at step t.
+        policy:
+          type: string
+          description: The policy selected at step t.
+        action:
+          type: string
+          description: The action taken.
+        reward:
+          type: number
+          description: The reward of the transition.
+
+    Rollout:
+      type: object
+      required: [steps, total_reward, terminated, final_state]
+      additionalProperties: false
+      properties:
+        steps:
+          type: array
+          items:
+            $ref: '#/components/schemas/RolloutStep'
+        total_reward:
+          type: number
+        terminated:
+          type: boolean
+          description: Whether the run reached a terminal state.
+        final_state:
+          type: string
+          description: The state's label where the run stopped.
