@@ -484,6 +484,8 @@ paths:
           $ref: '#/components/responses/UnsupportedMediaType'
         '422':
           $ref: '#/components/responses/Unprocessable'
+        '503':
+          $ref: '#/components/responses/Unavailable'
 
   /v1/episodes/{id}:
     parameters:
@@ -705,7 +707,7 @@ components:
           schema:
             $ref: '#/components/schemas/Problem'
     Unavailable:
-      description: The libraries are not loaded yet, or the service is overloaded; retry later.
+      description: The libraries are not loaded yet, or the request timed out; retry later.
       headers:
         x-request-id:
           $ref: '#/components/headers/RequestId'
