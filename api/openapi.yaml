@@ -295,7 +295,7 @@ paths:
               requests:
                 - {id: 1, state: '0,0', discount: {kind: horizon, steps: 20}}
                 - {id: 2, state: '0,0', discount: {kind: horizon, steps: 5}}
-                - {id: 3, state: '0,0', discount: {kind: exponential, gamma: 1.5}}
+                - {id: 3, state: no-such-state, discount: {kind: horizon, steps: 20}}
       responses:
         '200':
           description: The results, in request order.
