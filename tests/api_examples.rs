@@ -33,7 +33,9 @@ const OPERATIONS: &[(&str, &str)] = &[
     ("post", "/admin/reload"),
 ];
 
-const HTTP_METHODS: &[&str] = &["get", "put", "post", "delete", "options", "head", "patch", "trace"];
+const HTTP_METHODS: &[&str] = &[
+    "get", "put", "post", "delete", "options", "head", "patch", "trace",
+];
 
 /// The built-in library.
 const LIB: &str = "fig5";
@@ -50,7 +52,8 @@ fn root() -> PathBuf {
 }
 
 fn document() -> Value {
-    let text = std::fs::read_to_string(root().join("api/openapi.yaml")).expect("read api/openapi.yaml");
+    let text =
+        std::fs::read_to_string(root().join("api/openapi.yaml")).expect("read api/openapi.yaml");
     serde_yaml::from_str(&text).expect("api/openapi.yaml is YAML that converts to JSON")
 }
 
@@ -67,7 +70,10 @@ fn document_operations(doc: &Value) -> BTreeSet<(String, String)> {
 }
 
 fn operations() -> BTreeSet<(String, String)> {
-    OPERATIONS.iter().map(|(m, p)| (m.to_string(), p.to_string())).collect()
+    OPERATIONS
+        .iter()
+        .map(|(m, p)| (m.to_string(), p.to_string()))
+        .collect()
 }
 
 // ---------------------------------------------------------------------------------------
@@ -105,12 +111,24 @@ impl Server {
         let mut child = cmd.spawn().expect("start the fechner binary");
         let log = Arc::new(Mutex::new(Vec::new()));
         let (tx, rx) = mpsc::channel();
-        drain(child.stderr.take().expect("stderr"), Arc::clone(&log), tx.clone());
+        drain(
+            child.stderr.take().expect("stderr"),
+            Arc::clone(&log),
+            tx.clone(),
+        );
         drain(child.stdout.take().expect("stdout"), Arc::clone(&log), tx);
-        let mut server = Server { child, base: String::new(), log, _dir: dir };
+        let mut server = Server {
+            child,
+            base: String::new(),
+            log,
+            _dir: dir,
+        };
         match rx.recv_timeout(STARTUP) {
             Ok(addr) => server.base = format!("http://{addr}"),
-            Err(e) => panic!("the server printed no `listening on 127.0.0.1:PORT` line ({e}); its output:\n{}", server.output()),
+            Err(e) => panic!(
+                "the server printed no `listening on 127.0.0.1:PORT` line ({e}); its output:\n{}",
+                server.output()
+            ),
         }
         server
     }
@@ -170,9 +188,12 @@ fn strip_ansi(line: &str) -> String {
 
 /// `127.0.0.1:PORT` from a line containing `listening on … 127.0.0.1:PORT`.
 fn listening_addr(line: &str) -> Option<String> {
-    let rest = &line[line.find("listening on")? ..];
+    let rest = &line[line.find("listening on")?..];
     let host = rest.find("127.0.0.1:")?;
-    let port: String = rest[host + "127.0.0.1:".len()..].chars().take_while(char::is_ascii_digit).collect();
+    let port: String = rest[host + "127.0.0.1:".len()..]
+        .chars()
+        .take_while(char::is_ascii_digit)
+        .collect();
     (!port.is_empty()).then(|| format!("127.0.0.1:{port}"))
 }
 
@@ -216,7 +237,12 @@ impl Api {
             .timeout(Duration::from_secs(60))
             .build()
             .expect("http client");
-        Api { http, base: base.to_string(), doc, covered: Mutex::new(BTreeSet::new()) }
+        Api {
+            http,
+            base: base.to_string(),
+            doc,
+            covered: Mutex::new(BTreeSet::new()),
+        }
     }
 
     /// A request to `template` with its `{…}` parameters filled in order from `params`.
@@ -228,11 +254,16 @@ impl Api {
         while let Some(open) = rest.find('{') {
             let close = rest[open..].find('}').expect("closing brace") + open;
             path.push_str(&rest[..open]);
-            path.push_str(&encode_segment(params.next().expect("a value for every path parameter")));
+            path.push_str(&encode_segment(
+                params.next().expect("a value for every path parameter"),
+            ));
             rest = &rest[close + 1..];
         }
         path.push_str(rest);
-        assert!(params.next().is_none(), "more parameters than placeholders in {template}");
+        assert!(
+            params.next().is_none(),
+            "more parameters than placeholders in {template}"
+        );
         Call {
             api: self,
             method,
@@ -266,18 +297,24 @@ impl Api {
         let v = self.validator();
         let code = status.to_string();
         let Some(item) = self.doc["paths"].get(template) else {
-            assert_eq!(status, 404, "{method} {template}: not a path of the document, so only 404 is expected");
+            assert_eq!(
+                status, 404,
+                "{method} {template}: not a path of the document, so only 404 is expected"
+            );
             return v.deref(&self.doc["components"]["responses"]["NotFound"]);
         };
         match item.get(method) {
             Some(op) => {
-                let spec = op["responses"]
-                    .get(&code)
-                    .unwrap_or_else(|| panic!("{method} {template}: status {status} is not documented"));
+                let spec = op["responses"].get(&code).unwrap_or_else(|| {
+                    panic!("{method} {template}: status {status} is not documented")
+                });
                 v.deref(spec)
             }
             None => {
-                assert_eq!(status, 405, "{method} {template}: no such operation, so only 405 is expected");
+                assert_eq!(
+                    status, 405,
+                    "{method} {template}: no such operation, so only 405 is expected"
+                );
                 let spec = HTTP_METHODS
                     .iter()
                     .find_map(|m| item.get(*m).and_then(|op| op["responses"].get("405")))
@@ -288,7 +325,10 @@ impl Api {
     }
 
     fn request_schema(&self, method: &str, template: &str) -> Option<&Value> {
-        let body = self.doc["paths"].get(template)?.get(method)?.get("requestBody")?;
+        let body = self.doc["paths"]
+            .get(template)?
+            .get(method)?
+            .get("requestBody")?;
         self.validator().deref(body)["content"]["application/json"].get("schema")
     }
 }
@@ -305,7 +345,8 @@ impl Call<'_> {
     }
 
     fn query(mut self, pairs: &[(&str, &str)]) -> Self {
-        self.query.extend(pairs.iter().map(|(k, v)| (k.to_string(), v.to_string())));
+        self.query
+            .extend(pairs.iter().map(|(k, v)| (k.to_string(), v.to_string())));
         self
     }
 
@@ -327,7 +368,9 @@ impl Call<'_> {
         let method = self.method.as_str().to_ascii_lowercase();
         let what = format!("{} {}", self.method, self.path);
 
-        if let (Body::Json(body), Some(schema)) = (&self.body, api.request_schema(&method, self.template)) {
+        if let (Body::Json(body), Some(schema)) =
+            (&self.body, api.request_schema(&method, self.template))
+        {
             let verdict = api.validator().validate(schema, body);
             if self.request_invalid {
                 assert!(verdict.is_err(), "{what}: the document's request schema accepts {body}, which the test sends as invalid");
@@ -338,7 +381,9 @@ impl Call<'_> {
             }
         }
 
-        let mut req = api.http.request(self.method.clone(), format!("{}{}", api.base, self.path));
+        let mut req = api
+            .http
+            .request(self.method.clone(), format!("{}{}", api.base, self.path));
         if !self.query.is_empty() {
             req = req.query(&self.query);
         }
@@ -347,7 +392,11 @@ impl Call<'_> {
         }
         match self.body {
             Body::None => {}
-            Body::Json(v) => req = req.header("content-type", "application/json").body(serde_json::to_vec(&v).unwrap()),
+            Body::Json(v) => {
+                req = req
+                    .header("content-type", "application/json")
+                    .body(serde_json::to_vec(&v).unwrap())
+            }
             Body::Raw(ct, bytes) => {
                 if let Some(ct) = ct {
                     req = req.header("content-type", ct);
@@ -358,23 +407,36 @@ impl Call<'_> {
         let resp = req.send().await.unwrap_or_else(|e| panic!("{what}: {e}"));
         let got = resp.status().as_u16();
         let headers = resp.headers().clone();
-        let bytes = resp.bytes().await.unwrap_or_else(|e| panic!("{what}: reading the body: {e}"));
+        let bytes = resp
+            .bytes()
+            .await
+            .unwrap_or_else(|e| panic!("{what}: reading the body: {e}"));
         let text = String::from_utf8_lossy(&bytes).into_owned();
-        assert_eq!(got, status, "{what}: expected status {status}, got {got}: {text}");
+        assert_eq!(
+            got, status,
+            "{what}: expected status {status}, got {got}: {text}"
+        );
 
         let request_id = headers
             .get("x-request-id")
             .and_then(|v| v.to_str().ok())
             .unwrap_or_else(|| panic!("{what}: no x-request-id header"));
         assert!(!request_id.is_empty(), "{what}: empty x-request-id");
-        if let Some((_, sent)) = self.headers.iter().find(|(n, _)| n.eq_ignore_ascii_case("x-request-id")) {
+        if let Some((_, sent)) = self
+            .headers
+            .iter()
+            .find(|(n, _)| n.eq_ignore_ascii_case("x-request-id"))
+        {
             assert_eq!(request_id, sent, "{what}: x-request-id not echoed");
         }
 
         let spec = api.response_spec(&method, self.template, status);
         let json = match spec.get("content").and_then(Value::as_object) {
             None => {
-                assert!(bytes.is_empty(), "{what}: status {status} documents no body, got {text}");
+                assert!(
+                    bytes.is_empty(),
+                    "{what}: status {status} documents no body, got {text}"
+                );
                 Value::Null
             }
             Some(content) => {
@@ -387,28 +449,44 @@ impl Call<'_> {
                     panic!("{what}: content-type {ct:?} is not one the document declares for {status}: {:?}", content.keys())
                 });
                 let instance = if media.ends_with("json") {
-                    serde_json::from_slice(&bytes).unwrap_or_else(|e| panic!("{what}: the body is not JSON ({e}): {text}"))
+                    serde_json::from_slice(&bytes)
+                        .unwrap_or_else(|e| panic!("{what}: the body is not JSON ({e}): {text}"))
                 } else {
                     Value::String(text.clone())
                 };
-                let schema = declared.get("schema").unwrap_or_else(|| panic!("{what}: no schema for {media}"));
+                let schema = declared
+                    .get("schema")
+                    .unwrap_or_else(|| panic!("{what}: no schema for {media}"));
                 if let Err(e) = api.validator().validate(schema, &instance) {
                     panic!("{what} → {status}: the body does not match the document:\n  {}\nbody: {text}", e.join("\n  "));
                 }
                 instance
             }
         };
-        if api.doc["paths"].get(self.template).and_then(|item| item.get(&method)).is_some() {
-            api.covered.lock().unwrap().insert((method, self.template.to_string()));
+        if api.doc["paths"]
+            .get(self.template)
+            .and_then(|item| item.get(&method))
+            .is_some()
+        {
+            api.covered
+                .lock()
+                .unwrap()
+                .insert((method, self.template.to_string()));
         }
-        Reply { headers, text, json }
+        Reply {
+            headers,
+            text,
+            json,
+        }
     }
 }
 
 fn encode_segment(s: &str) -> String {
     s.bytes()
         .map(|b| match b {
-            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'_' | b'.' | b'~' => (b as char).to_string(),
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'_' | b'.' | b'~' => {
+                (b as char).to_string()
+            }
             _ => format!("%{b:02X}"),
         })
         .collect()
@@ -418,19 +496,31 @@ fn encode_segment(s: &str) -> String {
 // Checks of response contents beyond their schemas.
 
 fn strings(v: &Value) -> Vec<String> {
-    v.as_array().expect("array").iter().map(|s| s.as_str().expect("string").to_string()).collect()
+    v.as_array()
+        .expect("array")
+        .iter()
+        .map(|s| s.as_str().expect("string").to_string())
+        .collect()
 }
 
 /// `values` follows the library's policy order (only `subset`, if given), and the chosen
 /// policy is the first of largest value among those that act (contract §4 and §7).
 fn check_decision(d: &Value, policies: &[String], subset: Option<&[&str]>) {
-    let names: Vec<&str> = d["values"].as_array().unwrap().iter().map(|v| v["policy"].as_str().unwrap()).collect();
+    let names: Vec<&str> = d["values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["policy"].as_str().unwrap())
+        .collect();
     let expected: Vec<&str> = policies
         .iter()
         .map(String::as_str)
         .filter(|p| subset.map_or(true, |s| s.contains(p)))
         .collect();
-    assert_eq!(names, expected, "decision values are not in library order: {d}");
+    assert_eq!(
+        names, expected,
+        "decision values are not in library order: {d}"
+    );
     let acting: Vec<(usize, f64)> = d["values"]
         .as_array()
         .unwrap()
@@ -440,16 +530,35 @@ fn check_decision(d: &Value, policies: &[String], subset: Option<&[&str]>) {
         .map(|(i, v)| (i, v["value"].as_f64().unwrap()))
         .collect();
     if acting.is_empty() {
-        assert!(d["policy"].is_null() && d["action"].is_null() && d["value"].is_null(), "no policy acts, yet: {d}");
+        assert!(
+            d["policy"].is_null() && d["action"].is_null() && d["value"].is_null(),
+            "no policy acts, yet: {d}"
+        );
         return;
     }
-    let largest = acting.iter().map(|&(_, v)| v).fold(f64::NEG_INFINITY, f64::max);
+    let largest = acting
+        .iter()
+        .map(|&(_, v)| v)
+        .fold(f64::NEG_INFINITY, f64::max);
     let slack = TIE_RELATIVE * (1.0 + largest.abs());
-    let chosen = acting.iter().find(|&&(_, v)| v >= largest - slack).unwrap().0;
+    let chosen = acting
+        .iter()
+        .find(|&&(_, v)| v >= largest - slack)
+        .unwrap()
+        .0;
     let entry = &d["values"][chosen];
-    assert_eq!(d["policy"], entry["policy"], "not the first policy of largest value: {d}");
-    assert_eq!(d["action"], entry["action"], "the action is not the chosen policy's: {d}");
-    assert!(json_eq(&d["value"], &entry["value"]), "the value is not the chosen policy's: {d}");
+    assert_eq!(
+        d["policy"], entry["policy"],
+        "not the first policy of largest value: {d}"
+    );
+    assert_eq!(
+        d["action"], entry["action"],
+        "the action is not the chosen policy's: {d}"
+    );
+    assert!(
+        json_eq(&d["value"], &entry["value"]),
+        "the value is not the chosen policy's: {d}"
+    );
 }
 
 fn assert_close(a: &Value, b: &Value, what: &str) {
@@ -459,7 +568,9 @@ fn assert_close(a: &Value, b: &Value, what: &str) {
                 let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
                 (x - y).abs() <= 1e-12 * (1.0 + x.abs().max(y.abs()))
             }
-            (Value::Array(x), Value::Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(a, b)| walk(a, b)),
+            (Value::Array(x), Value::Array(y)) => {
+                x.len() == y.len() && x.iter().zip(y).all(|(a, b)| walk(a, b))
+            }
             (Value::Object(x), Value::Object(y)) => {
                 x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| walk(v, w)))
             }
@@ -498,8 +609,14 @@ fn document_operations_are_the_tested_ones() {
     let tested = operations();
     let untested: Vec<_> = in_doc.difference(&tested).collect();
     let missing: Vec<_> = tested.difference(&in_doc).collect();
-    assert!(untested.is_empty(), "operations in api/openapi.yaml that no test exercises: {untested:?}");
-    assert!(missing.is_empty(), "operations tested but missing from api/openapi.yaml: {missing:?}");
+    assert!(
+        untested.is_empty(),
+        "operations in api/openapi.yaml that no test exercises: {untested:?}"
+    );
+    assert!(
+        missing.is_empty(),
+        "operations tested but missing from api/openapi.yaml: {missing:?}"
+    );
 }
 
 /// Every schema in the document uses only keywords the validator checks, and every
@@ -556,7 +673,13 @@ fn document_examples_match_their_schemas() {
     let v = Validator::new(&doc);
     let mut checked = 0;
     for (name, schema) in doc["components"]["schemas"].as_object().unwrap() {
-        for (i, example) in schema.get("examples").and_then(Value::as_array).into_iter().flatten().enumerate() {
+        for (i, example) in schema
+            .get("examples")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+            .enumerate()
+        {
             if let Err(e) = v.validate(schema, example) {
                 panic!("#/components/schemas/{name}/examples/{i}: {e:?}");
             }
@@ -607,21 +730,45 @@ fn validator_rejects_wrong_bodies() {
     let problem = json!({"type": "about:blank", "title": "invalid input", "status": 422, "detail": "discount.gamma: must be in (0, 1)"});
     let good: &[(&str, Value)] = &[
         ("Decision", decision.clone()),
-        ("Decision", json!({"state": "4,4", "policy": null, "action": null, "value": null, "k": "exact", "values": [], "id": [1]})),
+        (
+            "Decision",
+            json!({"state": "4,4", "policy": null, "action": null, "value": null, "k": "exact", "values": [], "id": [1]}),
+        ),
         ("Problem", problem.clone()),
-        ("Problem", json!({"type": "https://example.com/p", "title": "t", "status": 404, "detail": "d", "instance": "/x"})),
+        (
+            "Problem",
+            json!({"type": "https://example.com/p", "title": "t", "status": 404, "detail": "d", "instance": "/x"}),
+        ),
         ("Discount", json!({"kind": "window", "from": 0, "to": null})),
-        ("Discount", json!({"kind": "mixture", "terms": [{"weight": 1, "discount": {"kind": "mixture", "terms": [{"weight": 0, "discount": {"kind": "horizon", "steps": 0}}]}}]})),
-        ("Discount", json!({"kind": "piecewise", "points": [[0, 1], [10.5, 0]], "deadline": 3})),
+        (
+            "Discount",
+            json!({"kind": "mixture", "terms": [{"weight": 1, "discount": {"kind": "mixture", "terms": [{"weight": 0, "discount": {"kind": "horizon", "steps": 0}}]}}]}),
+        ),
+        (
+            "Discount",
+            json!({"kind": "piecewise", "points": [[0, 1], [10.5, 0]], "deadline": 3}),
+        ),
         ("K", json!(1)),
         ("K", json!(1000)),
         ("K", json!("exact")),
         ("State", json!(0)),
-        ("BatchResponse", json!({"results": [decision.clone(), {"error": problem.clone(), "id": 3}, {"error": problem.clone()}]})),
+        (
+            "BatchResponse",
+            json!({"results": [decision.clone(), {"error": problem.clone(), "id": 3}, {"error": problem.clone()}]}),
+        ),
         ("Health", json!({"status": "ok"})),
-        ("EpisodeCreateResponse", json!({"episode": "e1", "t": 0, "decision": decision.clone()})),
-        ("EpisodeStepResponse", json!({"episode": "e1", "t": 2, "decision": decision.clone()})),
-        ("Timeline", json!({"state": "0,0", "policy": "A", "k": 30, "tau": [1, 16], "g": [0, 0.1]})),
+        (
+            "EpisodeCreateResponse",
+            json!({"episode": "e1", "t": 0, "decision": decision.clone()}),
+        ),
+        (
+            "EpisodeStepResponse",
+            json!({"episode": "e1", "t": 2, "decision": decision.clone()}),
+        ),
+        (
+            "Timeline",
+            json!({"state": "0,0", "policy": "A", "k": 30, "tau": [1, 16], "g": [0, 0.1]}),
+        ),
     ];
     for (name, body) in good {
         if let Err(e) = v.validate(&s(name), body) {
@@ -632,45 +779,117 @@ fn validator_rejects_wrong_bodies() {
     wrong_decision.as_object_mut().unwrap().remove("values");
     let bad: &[(&str, Value)] = &[
         ("Decision", wrong_decision),
-        ("Decision", json!({"state": "0,0", "policy": "B", "action": "right", "value": "1.5", "k": 30, "values": []})),
-        ("Decision", json!({"state": "0,0", "policy": "B", "action": "right", "value": 1.5, "k": 0, "values": []})),
-        ("Decision", json!({"state": "0,0", "policy": "B", "action": "right", "value": 1.5, "k": 30, "values": [], "extra": 1})),
-        ("Decision", json!({"state": "0,0", "policy": "B", "action": "right", "value": 1.5, "k": 30, "values": [{"policy": "A", "value": 1}]})),
-        ("Decision", json!({"state": "0,0", "policy": "B", "action": "right", "value": 1.5, "k": 30,
-                           "values": [{"policy": "A", "value": 1, "action": null, "action_probs": {"up": 1.5}}]})),
-        ("Problem", json!({"type": "about:blank", "title": "t", "detail": "d"})),
-        ("Problem", json!({"type": "about:blank", "title": "t", "status": 200, "detail": "d"})),
-        ("Problem", json!({"type": "about:blank", "title": "t", "status": 422.5, "detail": "d"})),
+        (
+            "Decision",
+            json!({"state": "0,0", "policy": "B", "action": "right", "value": "1.5", "k": 30, "values": []}),
+        ),
+        (
+            "Decision",
+            json!({"state": "0,0", "policy": "B", "action": "right", "value": 1.5, "k": 0, "values": []}),
+        ),
+        (
+            "Decision",
+            json!({"state": "0,0", "policy": "B", "action": "right", "value": 1.5, "k": 30, "values": [], "extra": 1}),
+        ),
+        (
+            "Decision",
+            json!({"state": "0,0", "policy": "B", "action": "right", "value": 1.5, "k": 30, "values": [{"policy": "A", "value": 1}]}),
+        ),
+        (
+            "Decision",
+            json!({"state": "0,0", "policy": "B", "action": "right", "value": 1.5, "k": 30,
+                           "values": [{"policy": "A", "value": 1, "action": null, "action_probs": {"up": 1.5}}]}),
+        ),
+        (
+            "Problem",
+            json!({"type": "about:blank", "title": "t", "detail": "d"}),
+        ),
+        (
+            "Problem",
+            json!({"type": "about:blank", "title": "t", "status": 200, "detail": "d"}),
+        ),
+        (
+            "Problem",
+            json!({"type": "about:blank", "title": "t", "status": 422.5, "detail": "d"}),
+        ),
         ("Discount", json!({"kind": "exponential", "gamma": 1.0})),
         ("Discount", json!({"kind": "exponential", "gamma": 0})),
-        ("Discount", json!({"kind": "exponential", "gamma": 0.9, "rate": 1})),
+        (
+            "Discount",
+            json!({"kind": "exponential", "gamma": 0.9, "rate": 1}),
+        ),
         ("Discount", json!({"kind": "linear", "slope": 1})),
-        ("Discount", json!({"kind": "hyperbolic", "rate": 0.2, "power": 0})),
+        (
+            "Discount",
+            json!({"kind": "hyperbolic", "rate": 0.2, "power": 0}),
+        ),
         ("Discount", json!({"kind": "horizon", "steps": 2.5})),
         ("Discount", json!({"kind": "horizon", "steps": -1})),
-        ("Discount", json!({"kind": "horizon", "steps": 5, "deadline": -1})),
+        (
+            "Discount",
+            json!({"kind": "horizon", "steps": 5, "deadline": -1}),
+        ),
         ("Discount", json!({"kind": "window", "from": -1})),
-        ("Discount", json!({"kind": "piecewise", "points": [[0, -1]]})),
-        ("Discount", json!({"kind": "piecewise", "points": [[0, 1, 2]]})),
+        (
+            "Discount",
+            json!({"kind": "piecewise", "points": [[0, -1]]}),
+        ),
+        (
+            "Discount",
+            json!({"kind": "piecewise", "points": [[0, 1, 2]]}),
+        ),
         ("Discount", json!({"kind": "mixture", "terms": []})),
-        ("Discount", json!({"kind": "mixture", "terms": [{"weight": -1, "discount": {"kind": "horizon", "steps": 1}}]})),
-        ("Discount", json!({"kind": "mixture", "terms": [{"weight": 1, "discount": {"kind": "horizon"}}]})),
-        ("Discount", json!({"kind": "mixture", "terms": vec![json!({"weight": 1, "discount": horizon(1)}); 17]})),
+        (
+            "Discount",
+            json!({"kind": "mixture", "terms": [{"weight": -1, "discount": {"kind": "horizon", "steps": 1}}]}),
+        ),
+        (
+            "Discount",
+            json!({"kind": "mixture", "terms": [{"weight": 1, "discount": {"kind": "horizon"}}]}),
+        ),
+        (
+            "Discount",
+            json!({"kind": "mixture", "terms": vec![json!({"weight": 1, "discount": horizon(1)}); 17]}),
+        ),
         ("K", json!(1001)),
         ("K", json!("Exact")),
         ("K", json!(2.5)),
         ("State", json!(-1)),
         ("State", json!("")),
         ("State", json!(null)),
-        ("BatchResponse", json!({"results": [{"error": problem.clone(), "state": "0,0"}]})),
-        ("BatchRequest", json!({"requests": vec![json!({"state": 0, "discount": horizon(1)}); 10_001]})),
+        (
+            "BatchResponse",
+            json!({"results": [{"error": problem.clone(), "state": "0,0"}]}),
+        ),
+        (
+            "BatchRequest",
+            json!({"requests": vec![json!({"state": 0, "discount": horizon(1)}); 10_001]}),
+        ),
         ("Health", json!({"status": "fine"})),
-        ("EpisodeCreateResponse", json!({"episode": "e1", "t": 1, "decision": decision.clone()})),
-        ("EpisodeStepResponse", json!({"episode": "e1", "t": 0, "decision": decision.clone()})),
-        ("EpisodeStepResponse", json!({"episode": 7, "t": 1, "decision": decision.clone()})),
-        ("RolloutRequest", json!({"state": 0, "discount": horizon(1), "max_steps": 0})),
-        ("RolloutRequest", json!({"state": 0, "discount": horizon(1), "max_steps": 100_001})),
-        ("RolloutRequest", json!({"state": 0, "discount": horizon(1), "seed": -1})),
+        (
+            "EpisodeCreateResponse",
+            json!({"episode": "e1", "t": 1, "decision": decision.clone()}),
+        ),
+        (
+            "EpisodeStepResponse",
+            json!({"episode": "e1", "t": 0, "decision": decision.clone()}),
+        ),
+        (
+            "EpisodeStepResponse",
+            json!({"episode": 7, "t": 1, "decision": decision.clone()}),
+        ),
+        (
+            "RolloutRequest",
+            json!({"state": 0, "discount": horizon(1), "max_steps": 0}),
+        ),
+        (
+            "RolloutRequest",
+            json!({"state": 0, "discount": horizon(1), "max_steps": 100_001}),
+        ),
+        (
+            "RolloutRequest",
+            json!({"state": 0, "discount": horizon(1), "seed": -1}),
+        ),
         ("LibrarySummary", json!({"id": "x"})),
     ];
     for (name, body) in bad {
@@ -691,16 +910,32 @@ fn validator_panics_on_unknown_keywords() {
 /// listed in the README.
 #[test]
 fn example_scripts_are_well_formed() {
-    let readme = std::fs::read_to_string(root().join("api/examples/README.md")).expect("api/examples/README.md");
+    let readme = std::fs::read_to_string(root().join("api/examples/README.md"))
+        .expect("api/examples/README.md");
     let scripts = example_scripts();
-    assert!(scripts.len() >= 13, "expected a script per endpoint, found {scripts:?}");
+    assert!(
+        scripts.len() >= 13,
+        "expected a script per endpoint, found {scripts:?}"
+    );
     for script in &scripts {
         let name = script.file_name().unwrap().to_str().unwrap();
         let text = std::fs::read_to_string(script).unwrap();
-        assert!(text.starts_with("#!/usr/bin/env bash\n"), "{name}: must start with #!/usr/bin/env bash");
-        assert!(text.contains("set -euo pipefail"), "{name}: must set -euo pipefail");
-        assert!(text.contains(r#"BASE="${FECHNER_URL:-http://127.0.0.1:8080}""#), "{name}: must read FECHNER_URL");
-        assert!(readme.contains(&format!("`{name}`")), "{name}: not listed in api/examples/README.md");
+        assert!(
+            text.starts_with("#!/usr/bin/env bash\n"),
+            "{name}: must start with #!/usr/bin/env bash"
+        );
+        assert!(
+            text.contains("set -euo pipefail"),
+            "{name}: must set -euo pipefail"
+        );
+        assert!(
+            text.contains(r#"BASE="${FECHNER_URL:-http://127.0.0.1:8080}""#),
+            "{name}: must read FECHNER_URL"
+        );
+        assert!(
+            readme.contains(&format!("`{name}`")),
+            "{name}: not listed in api/examples/README.md"
+        );
         #[cfg(unix)]
         {
             use std::os::unix::fs::PermissionsExt;
@@ -732,11 +967,16 @@ async fn example_scripts_run() {
     for script in example_scripts() {
         let base = server.base.clone();
         let path = script.clone();
-        let (code, stdout, stderr) = tokio::task::spawn_blocking(move || run_script(&path, &base, token))
-            .await
-            .unwrap();
+        let (code, stdout, stderr) =
+            tokio::task::spawn_blocking(move || run_script(&path, &base, token))
+                .await
+                .unwrap();
         let name = script.file_name().unwrap().to_string_lossy();
-        assert_eq!(code, Some(0), "{name} failed:\n--- stdout\n{stdout}\n--- stderr\n{stderr}");
+        assert_eq!(
+            code,
+            Some(0),
+            "{name} failed:\n--- stdout\n{stdout}\n--- stderr\n{stderr}"
+        );
         assert!(!stdout.trim().is_empty(), "{name} printed nothing");
     }
 }
@@ -787,7 +1027,12 @@ fn run_script(path: &Path, base: &str, token: &str) -> (Option<i32>, String, Str
 async fn wait_ready(api: &Api) {
     let deadline = Instant::now() + STARTUP;
     loop {
-        let resp = api.http.get(format!("{}/readyz", api.base)).send().await.expect("GET /readyz");
+        let resp = api
+            .http
+            .get(format!("{}/readyz", api.base))
+            .send()
+            .await
+            .expect("GET /readyz");
         match resp.status().as_u16() {
             200 => break,
             503 if Instant::now() < deadline => tokio::time::sleep(Duration::from_millis(50)).await,
@@ -816,15 +1061,39 @@ async fn contract() {
     generic_errors(&api).await;
 
     // Admin routes are disabled without a token (404), and need the right one.
-    api.call(Method::POST, "/admin/reload", &[]).expect(404).await;
+    api.call(Method::POST, "/admin/reload", &[])
+        .expect(404)
+        .await;
     let admin_server = Server::start(Some("s3cret"));
     let admin = Api::new(&admin_server.base, document());
     wait_ready(&admin).await;
-    admin.call(Method::POST, "/admin/reload", &[]).expect(401).await;
-    admin.call(Method::POST, "/admin/reload", &[]).header("authorization", "Bearer wrong").expect(401).await;
-    let reloaded = admin.call(Method::POST, "/admin/reload", &[]).header("authorization", "Bearer s3cret").expect(200).await;
-    assert!(reloaded.json["libraries"].as_array().unwrap().iter().any(|l| l["id"] == LIB));
-    admin.post("/v1/libraries/{id}/decide", &[LIB], json!({"state": "0,0", "discount": horizon(20)})).expect(200).await;
+    admin
+        .call(Method::POST, "/admin/reload", &[])
+        .expect(401)
+        .await;
+    admin
+        .call(Method::POST, "/admin/reload", &[])
+        .header("authorization", "Bearer wrong")
+        .expect(401)
+        .await;
+    let reloaded = admin
+        .call(Method::POST, "/admin/reload", &[])
+        .header("authorization", "Bearer s3cret")
+        .expect(200)
+        .await;
+    assert!(reloaded.json["libraries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|l| l["id"] == LIB));
+    admin
+        .post(
+            "/v1/libraries/{id}/decide",
+            &[LIB],
+            json!({"state": "0,0", "discount": horizon(20)}),
+        )
+        .expect(200)
+        .await;
     api.covered.lock().unwrap().extend(admin.covered());
 
     metrics(&api).await;
@@ -837,38 +1106,62 @@ async fn contract() {
 async fn health(api: &Api) {
     let r = api.get("/healthz", &[]).expect(200).await;
     assert_eq!(r.json, json!({"status": "ok"}));
-    api.get("/healthz", &[]).header("x-request-id", "client-id-42").expect(200).await;
+    api.get("/healthz", &[])
+        .header("x-request-id", "client-id-42")
+        .expect(200)
+        .await;
 
     let served = api.get("/openapi.json", &[]).expect(200).await;
-    assert!(json_eq(&served.json, &api.doc), "GET /openapi.json differs from api/openapi.yaml converted to JSON");
+    assert!(
+        json_eq(&served.json, &api.doc),
+        "GET /openapi.json differs from api/openapi.yaml converted to JSON"
+    );
 }
 
 async fn metrics(api: &Api) {
     let r = api.get("/metrics", &[]).expect(200).await;
-    assert!(r.headers["content-type"].to_str().unwrap().starts_with("text/plain"));
+    assert!(r.headers["content-type"]
+        .to_str()
+        .unwrap()
+        .starts_with("text/plain"));
     let mut samples = 0;
     for line in r.text.lines().map(str::trim).filter(|l| !l.is_empty()) {
         if line.starts_with('#') {
             assert!(
-                line.starts_with("# HELP ") || line.starts_with("# TYPE ") || line.starts_with("# EOF"),
+                line.starts_with("# HELP ")
+                    || line.starts_with("# TYPE ")
+                    || line.starts_with("# EOF"),
                 "not a Prometheus comment: {line:?}"
             );
             continue;
         }
-        let name_end = line.find(|c: char| c == '{' || c == ' ').unwrap_or_else(|| panic!("not a sample: {line:?}"));
+        let name_end = line
+            .find(['{', ' '])
+            .unwrap_or_else(|| panic!("not a sample: {line:?}"));
         let name = &line[..name_end];
         assert!(
             !name.is_empty()
-                && name.chars().next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_' || c == ':')
-                && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == ':'),
+                && name
+                    .chars()
+                    .next()
+                    .is_some_and(|c| c.is_ascii_alphabetic() || c == '_' || c == ':')
+                && name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == ':'),
             "bad metric name in {line:?}"
         );
         let after_labels = if line[name_end..].starts_with('{') {
-            &line[line.rfind('}').unwrap_or_else(|| panic!("unclosed labels: {line:?}")) + 1..]
+            &line[line
+                .rfind('}')
+                .unwrap_or_else(|| panic!("unclosed labels: {line:?}"))
+                + 1..]
         } else {
             &line[name_end..]
         };
-        let value = after_labels.split_whitespace().next().unwrap_or_else(|| panic!("no value: {line:?}"));
+        let value = after_labels
+            .split_whitespace()
+            .next()
+            .unwrap_or_else(|| panic!("no value: {line:?}"));
         assert!(
             value.parse::<f64>().is_ok() || ["+Inf", "-Inf", "NaN"].contains(&value),
             "bad sample value in {line:?}"
@@ -890,12 +1183,21 @@ async fn libraries(api: &Api) -> Value {
         .clone();
     let one = api.get("/v1/libraries/{id}", &[LIB]).expect(200).await;
     assert_eq!(one.json, summary);
-    assert_eq!(summary["actions"], json!(["up", "down", "left", "right"]), "the gridworld's actions (§4)");
-    assert!(summary["has_model"].as_bool().unwrap(), "the built-in library has a model");
+    assert_eq!(
+        summary["actions"],
+        json!(["up", "down", "left", "right"]),
+        "the gridworld's actions (§4)"
+    );
+    assert!(
+        summary["has_model"].as_bool().unwrap(),
+        "the built-in library has a model"
+    );
     if summary["timeline_source"] == "exact" {
         assert_eq!(summary["max_k"], 1000, "max_k is 1000 for exact libraries");
     }
-    api.get("/v1/libraries/{id}", &["no-such-library"]).expect(404).await;
+    api.get("/v1/libraries/{id}", &["no-such-library"])
+        .expect(404)
+        .await;
     summary
 }
 
@@ -905,29 +1207,49 @@ async fn decide(api: &Api, summary: &Value) {
     let path = "/v1/libraries/{id}/decide";
     let decide = |body: Value| api.post(path, &[LIB], body);
 
-    let d = decide(json!({"state": "0,0", "discount": horizon(20)})).expect(200).await.json;
+    let d = decide(json!({"state": "0,0", "discount": horizon(20)}))
+        .expect(200)
+        .await
+        .json;
     assert_eq!(d["state"], "0,0");
-    assert!(json_eq(&d["k"], &summary["default_k"]), "k defaults to the library's: {d}");
+    assert!(
+        json_eq(&d["k"], &summary["default_k"]),
+        "k defaults to the library's: {d}"
+    );
     assert!(d.get("id").is_none(), "no id was sent, none is echoed: {d}");
     check_decision(&d, &policies, None);
 
     // A state index is the same state: "0,0" is the first cell in row-major order.
-    let by_index = decide(json!({"state": 0, "discount": horizon(20)})).expect(200).await.json;
+    let by_index = decide(json!({"state": 0, "discount": horizon(20)}))
+        .expect(200)
+        .await
+        .json;
     assert_close(&by_index, &d, "state 0 and state \"0,0\"");
 
     // k, subsets and ids.
-    let k1 = decide(json!({"state": "0,0", "discount": horizon(20), "k": 1})).expect(200).await.json;
+    let k1 = decide(json!({"state": "0,0", "discount": horizon(20), "k": 1}))
+        .expect(200)
+        .await
+        .json;
     assert_eq!(k1["k"], 1);
     check_decision(&k1, &policies, None);
     let max_k = summary["max_k"].as_u64().unwrap();
-    let kmax = decide(json!({"state": "0,0", "discount": horizon(20), "k": max_k})).expect(200).await.json;
+    let kmax = decide(json!({"state": "0,0", "discount": horizon(20), "k": max_k}))
+        .expect(200)
+        .await
+        .json;
     assert_eq!(kmax["k"], max_k);
     if exact {
-        let e = decide(json!({"state": "0,0", "discount": horizon(20), "k": "exact"})).expect(200).await.json;
+        let e = decide(json!({"state": "0,0", "discount": horizon(20), "k": "exact"}))
+            .expect(200)
+            .await
+            .json;
         assert_eq!(e["k"], "exact");
         check_decision(&e, &policies, None);
     } else {
-        decide(json!({"state": "0,0", "discount": horizon(20), "k": "exact"})).expect(422).await;
+        decide(json!({"state": "0,0", "discount": horizon(20), "k": "exact"}))
+            .expect(422)
+            .await;
     }
     if policies.len() >= 2 {
         let (first, last) = (policies[0].as_str(), policies[policies.len() - 1].as_str());
@@ -957,12 +1279,25 @@ async fn decide(api: &Api, summary: &Value) {
         ]}),
     ];
     for spec in kinds {
-        let d = decide(json!({"state": "0,0", "discount": spec, "k": 10})).expect(200).await.json;
+        let d = decide(json!({"state": "0,0", "discount": spec, "k": 10}))
+            .expect(200)
+            .await
+            .json;
         check_decision(&d, &policies, None);
     }
     // T = 0: every value is 0 (§3).
-    let zero = decide(json!({"state": "0,0", "discount": horizon(0)})).expect(200).await.json;
-    assert!(zero["values"].as_array().unwrap().iter().all(|v| v["value"].as_f64() == Some(0.0)), "{zero}");
+    let zero = decide(json!({"state": "0,0", "discount": horizon(0)}))
+        .expect(200)
+        .await
+        .json;
+    assert!(
+        zero["values"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|v| v["value"].as_f64() == Some(0.0)),
+        "{zero}"
+    );
     check_decision(&zero, &policies, None);
 
     // 422s that the document's schemas also refuse.
@@ -1006,20 +1341,40 @@ async fn decide(api: &Api, summary: &Value) {
     }
 
     // Unknown library, bad JSON, wrong content type, too large, wrong method.
-    api.post(path, &["no-such-library"], json!({"state": "0,0", "discount": horizon(20)})).expect(404).await;
-    api.call(Method::POST, path, &[LIB]).raw(Some("application/json"), r#"{"state": "0,0", "discount": "#).expect(400).await;
+    api.post(
+        path,
+        &["no-such-library"],
+        json!({"state": "0,0", "discount": horizon(20)}),
+    )
+    .expect(404)
+    .await;
+    api.call(Method::POST, path, &[LIB])
+        .raw(Some("application/json"), r#"{"state": "0,0", "discount": "#)
+        .expect(400)
+        .await;
     for ct in [Some("text/plain"), None] {
         let r = api
             .call(Method::POST, path, &[LIB])
-            .raw(ct, r#"{"state": "0,0", "discount": {"kind": "horizon", "steps": 20}}"#)
+            .raw(
+                ct,
+                r#"{"state": "0,0", "discount": {"kind": "horizon", "steps": 20}}"#,
+            )
             .expect(415)
             .await;
         let detail = r.json["detail"].as_str().unwrap().to_ascii_lowercase();
-        assert!(detail.contains("content-type") || detail.contains("--json"), "415 detail says how to fix it: {detail}");
+        assert!(
+            detail.contains("content-type") || detail.contains("--json"),
+            "415 detail says how to fix it: {detail}"
+        );
     }
     let padding = "x".repeat(1024 * 1024);
-    let big = format!(r#"{{"state": "0,0", "discount": {{"kind": "horizon", "steps": 20}}, "id": "{padding}"}}"#);
-    api.call(Method::POST, path, &[LIB]).raw(Some("application/json"), big).expect(413).await;
+    let big = format!(
+        r#"{{"state": "0,0", "discount": {{"kind": "horizon", "steps": 20}}, "id": "{padding}"}}"#
+    );
+    api.call(Method::POST, path, &[LIB])
+        .raw(Some("application/json"), big)
+        .expect(413)
+        .await;
     api.get(path, &[LIB]).expect(405).await;
 }
 
@@ -1033,7 +1388,12 @@ async fn batch(api: &Api, summary: &Value) {
         {"state": "no-such-state", "discount": horizon(20)},
     ]});
     // An item with a spec out of range fails alone (the batch is not a 422).
-    let r = api.post(path, &[LIB], body).invalid_by_schema().expect(200).await.json;
+    let r = api
+        .post(path, &[LIB], body)
+        .invalid_by_schema()
+        .expect(200)
+        .await
+        .json;
     let results = r["results"].as_array().unwrap();
     assert_eq!(results.len(), 4, "one result per request");
     assert_eq!(results[0]["id"], 1);
@@ -1043,7 +1403,15 @@ async fn batch(api: &Api, summary: &Value) {
     assert_eq!(results[2]["error"]["status"], 422);
     assert!(results[3].get("id").is_none());
     assert_eq!(results[3]["error"]["status"], 422);
-    let single = api.post("/v1/libraries/{id}/decide", &[LIB], json!({"state": "0,0", "discount": horizon(20)})).expect(200).await.json;
+    let single = api
+        .post(
+            "/v1/libraries/{id}/decide",
+            &[LIB],
+            json!({"state": "0,0", "discount": horizon(20)}),
+        )
+        .expect(200)
+        .await
+        .json;
     let mut first = results[0].clone();
     first.as_object_mut().unwrap().remove("id");
     assert_close(&first, &single, "a batch item and the same single decision");
@@ -1056,11 +1424,30 @@ async fn batch(api: &Api, summary: &Value) {
     let r = api.post(path, &[LIB], full).expect(200).await.json;
     assert_eq!(r["results"].as_array().unwrap().len(), 10_000);
     let small = json!({"state": "0,0", "discount": horizon(20)});
-    api.post(path, &[LIB], json!({"requests": vec![small.clone(); 10_001]})).invalid_by_schema().expect(422).await;
+    api.post(
+        path,
+        &[LIB],
+        json!({"requests": vec![small.clone(); 10_001]}),
+    )
+    .invalid_by_schema()
+    .expect(422)
+    .await;
 
-    api.post(path, &["no-such-library"], json!({"requests": [small.clone()]})).expect(404).await;
-    api.call(Method::POST, path, &[LIB]).raw(Some("application/json"), "{\"requests\": [").expect(400).await;
-    api.call(Method::POST, path, &[LIB]).raw(Some("text/plain"), json!({"requests": [small]}).to_string()).expect(415).await;
+    api.post(
+        path,
+        &["no-such-library"],
+        json!({"requests": [small.clone()]}),
+    )
+    .expect(404)
+    .await;
+    api.call(Method::POST, path, &[LIB])
+        .raw(Some("application/json"), "{\"requests\": [")
+        .expect(400)
+        .await;
+    api.call(Method::POST, path, &[LIB])
+        .raw(Some("text/plain"), json!({"requests": [small]}).to_string())
+        .expect(415)
+        .await;
     api.get(path, &[LIB]).expect(405).await;
 }
 
@@ -1070,33 +1457,77 @@ async fn timeline(api: &Api, summary: &Value) {
     let h = summary["horizon"].as_f64().unwrap();
     let get = |q: &[(&str, &str)]| api.get(path, &[LIB]).query(q);
 
-    let t = get(&[("state", "0,0"), ("policy", policy)]).expect(200).await.json;
-    assert_eq!((t["state"].as_str(), t["policy"].as_str()), (Some("0,0"), Some(policy)));
+    let t = get(&[("state", "0,0"), ("policy", policy)])
+        .expect(200)
+        .await
+        .json;
+    assert_eq!(
+        (t["state"].as_str(), t["policy"].as_str()),
+        (Some("0,0"), Some(policy))
+    );
     assert!(json_eq(&t["k"], &summary["default_k"]));
-    let tau: Vec<f64> = t["tau"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let tau: Vec<f64> = t["tau"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
     assert_eq!(tau.len(), 64, "points defaults to 64");
     assert_eq!(t["g"].as_array().unwrap().len(), 64);
-    assert!((tau[0] - 1.0).abs() < 1e-9 && (tau[63] - h).abs() < 1e-9 * h, "τ* runs from 1 to H: {tau:?}");
+    assert!(
+        (tau[0] - 1.0).abs() < 1e-9 && (tau[63] - h).abs() < 1e-9 * h,
+        "τ* runs from 1 to H: {tau:?}"
+    );
     for (i, x) in tau.iter().enumerate() {
         let expected = h.powf(i as f64 / 63.0);
-        assert!((x - expected).abs() <= 1e-9 * expected, "τ*_{i} = H^(i/(N−1)): {x} vs {expected}");
+        assert!(
+            (x - expected).abs() <= 1e-9 * expected,
+            "τ*_{i} = H^(i/(N−1)): {x} vs {expected}"
+        );
     }
 
-    let t = get(&[("state", "0"), ("policy", policy), ("k", "5"), ("points", "2")]).expect(200).await.json;
+    let t = get(&[
+        ("state", "0"),
+        ("policy", policy),
+        ("k", "5"),
+        ("points", "2"),
+    ])
+    .expect(200)
+    .await
+    .json;
     assert_eq!(t["state"], "0,0", "a state index is accepted");
     assert_eq!(t["k"], 5);
     assert_eq!(t["tau"].as_array().unwrap().len(), 2);
-    get(&[("state", "0,0"), ("policy", policy), ("points", "4096")]).expect(200).await;
+    get(&[("state", "0,0"), ("policy", policy), ("points", "4096")])
+        .expect(200)
+        .await;
 
     if summary["timeline_source"] == "exact" {
-        let t = get(&[("state", "0,0"), ("policy", policy), ("k", "exact"), ("points", "7")]).expect(200).await.json;
+        let t = get(&[
+            ("state", "0,0"),
+            ("policy", policy),
+            ("k", "exact"),
+            ("points", "7"),
+        ])
+        .expect(200)
+        .await
+        .json;
         assert_eq!(t["k"], "exact");
         let tau = t["tau"].as_array().unwrap();
-        assert_eq!(tau.len() as f64, h, "k=exact gives τ = 1..H, points ignored");
-        assert!(tau.iter().enumerate().all(|(i, x)| x.as_f64() == Some(i as f64 + 1.0)));
+        assert_eq!(
+            tau.len() as f64,
+            h,
+            "k=exact gives τ = 1..H, points ignored"
+        );
+        assert!(tau
+            .iter()
+            .enumerate()
+            .all(|(i, x)| x.as_f64() == Some(i as f64 + 1.0)));
         assert_eq!(t["g"].as_array().unwrap().len(), tau.len());
     } else {
-        get(&[("state", "0,0"), ("policy", policy), ("k", "exact")]).expect(422).await;
+        get(&[("state", "0,0"), ("policy", policy), ("k", "exact")])
+            .expect(422)
+            .await;
     }
 
     for q in [
@@ -1109,9 +1540,17 @@ async fn timeline(api: &Api, summary: &Value) {
     ] {
         get(&q).expect(422).await;
     }
-    get(&[("state", "0,0"), ("policy", policy), ("points", "many")]).expect(400).await;
-    api.get(path, &["no-such-library"]).query(&[("state", "0,0"), ("policy", policy)]).expect(404).await;
-    api.call(Method::POST, path, &[LIB]).json(json!({})).expect(405).await;
+    get(&[("state", "0,0"), ("policy", policy), ("points", "many")])
+        .expect(400)
+        .await;
+    api.get(path, &["no-such-library"])
+        .query(&[("state", "0,0"), ("policy", policy)])
+        .expect(404)
+        .await;
+    api.call(Method::POST, path, &[LIB])
+        .json(json!({}))
+        .expect(405)
+        .await;
 }
 
 async fn episodes(api: &Api, summary: &Value) {
@@ -1120,46 +1559,129 @@ async fn episodes(api: &Api, summary: &Value) {
     let step = "/v1/episodes/{id}/step";
     let end = "/v1/episodes/{id}";
     let direct = |state: &str, steps: u64| {
-        api.post("/v1/libraries/{id}/decide", &[LIB], json!({"state": state, "discount": horizon(steps)})).expect(200)
+        api.post(
+            "/v1/libraries/{id}/decide",
+            &[LIB],
+            json!({"state": state, "discount": horizon(steps)}),
+        )
+        .expect(200)
     };
 
-    let r = api.post(create, &[LIB], json!({"state": "0,0", "discount": horizon(20)})).expect(201).await.json;
+    let r = api
+        .post(
+            create,
+            &[LIB],
+            json!({"state": "0,0", "discount": horizon(20)}),
+        )
+        .expect(201)
+        .await
+        .json;
     let id = r["episode"].as_str().unwrap().to_string();
     assert_eq!(r["t"], 0);
     check_decision(&r["decision"], &policies, None);
-    assert_close(&r["decision"], &direct("0,0", 20).await.json, "an episode's first decision and decide");
+    assert_close(
+        &r["decision"],
+        &direct("0,0", 20).await.json,
+        "an episode's first decision and decide",
+    );
 
     // The client moves as told; the server shifts the horizon one step per call (§3).
     let mut state = "0,0".to_string();
     let mut decision = r["decision"].clone();
     for t in 1..=2u64 {
         state = moved(&state, &decision["action"]);
-        let r = api.post(step, &[id.as_str()], json!({"state": state})).expect(200).await.json;
-        assert_eq!((r["episode"].as_str(), r["t"].as_u64()), (Some(id.as_str()), Some(t)));
+        let r = api
+            .post(step, &[id.as_str()], json!({"state": state}))
+            .expect(200)
+            .await
+            .json;
+        assert_eq!(
+            (r["episode"].as_str(), r["t"].as_u64()),
+            (Some(id.as_str()), Some(t))
+        );
         decision = r["decision"].clone();
-        assert_close(&decision, &direct(&state, 20 - t).await.json, "step t under horizon 20 and decide under 20 − t");
+        assert_close(
+            &decision,
+            &direct(&state, 20 - t).await.json,
+            "step t under horizon 20 and decide under 20 − t",
+        );
     }
-    api.post(step, &[id.as_str()], json!({"state": "no-such-state"})).expect(422).await;
-    api.post(step, &[id.as_str()], json!({"state": [1]})).invalid_by_schema().expect(422).await;
-    api.call(Method::POST, step, &[id.as_str()]).raw(Some("text/plain"), r#"{"state": "0,0"}"#).expect(415).await;
-    api.call(Method::POST, step, &[id.as_str()]).raw(Some("application/json"), "{").expect(400).await;
+    api.post(step, &[id.as_str()], json!({"state": "no-such-state"}))
+        .expect(422)
+        .await;
+    api.post(step, &[id.as_str()], json!({"state": [1]}))
+        .invalid_by_schema()
+        .expect(422)
+        .await;
+    api.call(Method::POST, step, &[id.as_str()])
+        .raw(Some("text/plain"), r#"{"state": "0,0"}"#)
+        .expect(415)
+        .await;
+    api.call(Method::POST, step, &[id.as_str()])
+        .raw(Some("application/json"), "{")
+        .expect(400)
+        .await;
     api.get(end, &[id.as_str()]).expect(405).await;
-    let gone = api.call(Method::DELETE, end, &[id.as_str()]).expect(204).await;
+    let gone = api
+        .call(Method::DELETE, end, &[id.as_str()])
+        .expect(204)
+        .await;
     assert!(gone.text.is_empty());
-    api.post(step, &[id.as_str()], json!({"state": "0,0"})).expect(404).await;
-    api.call(Method::DELETE, end, &[id.as_str()]).expect(404).await;
-    api.post(step, &["no-such-episode"], json!({"state": "0,0"})).expect(404).await;
+    api.post(step, &[id.as_str()], json!({"state": "0,0"}))
+        .expect(404)
+        .await;
+    api.call(Method::DELETE, end, &[id.as_str()])
+        .expect(404)
+        .await;
+    api.post(step, &["no-such-episode"], json!({"state": "0,0"}))
+        .expect(404)
+        .await;
 
     if summary["timeline_source"] == "exact" {
-        let r = api.post(create, &[LIB], json!({"state": 0, "discount": horizon(20), "k": "exact"})).expect(201).await.json;
+        let r = api
+            .post(
+                create,
+                &[LIB],
+                json!({"state": 0, "discount": horizon(20), "k": "exact"}),
+            )
+            .expect(201)
+            .await
+            .json;
         assert_eq!(r["decision"]["k"], "exact");
-        api.call(Method::DELETE, end, &[r["episode"].as_str().unwrap()]).expect(204).await;
+        api.call(Method::DELETE, end, &[r["episode"].as_str().unwrap()])
+            .expect(204)
+            .await;
     }
-    api.post(create, &["no-such-library"], json!({"state": "0,0", "discount": horizon(20)})).expect(404).await;
-    api.post(create, &[LIB], json!({"state": "0,0", "discount": {"kind": "horizon", "steps": -3}})).invalid_by_schema().expect(422).await;
-    api.post(create, &[LIB], json!({"state": "no-such-state", "discount": horizon(20)})).expect(422).await;
-    api.call(Method::POST, create, &[LIB]).raw(Some("text/plain"), "{}").expect(415).await;
-    api.call(Method::POST, create, &[LIB]).raw(Some("application/json"), "[").expect(400).await;
+    api.post(
+        create,
+        &["no-such-library"],
+        json!({"state": "0,0", "discount": horizon(20)}),
+    )
+    .expect(404)
+    .await;
+    api.post(
+        create,
+        &[LIB],
+        json!({"state": "0,0", "discount": {"kind": "horizon", "steps": -3}}),
+    )
+    .invalid_by_schema()
+    .expect(422)
+    .await;
+    api.post(
+        create,
+        &[LIB],
+        json!({"state": "no-such-state", "discount": horizon(20)}),
+    )
+    .expect(422)
+    .await;
+    api.call(Method::POST, create, &[LIB])
+        .raw(Some("text/plain"), "{}")
+        .expect(415)
+        .await;
+    api.call(Method::POST, create, &[LIB])
+        .raw(Some("application/json"), "[")
+        .expect(400)
+        .await;
     api.get(create, &[LIB]).expect(405).await;
 }
 
@@ -1171,25 +1693,58 @@ async fn rollout(api: &Api, summary: &Value) {
 
     let r = api.post(path, &[LIB], body.clone()).expect(200).await.json;
     let steps = r["steps"].as_array().unwrap();
-    assert!(steps.len() <= 20, "max_steps defaults to the horizon's steps: {} steps", steps.len());
+    assert!(
+        steps.len() <= 20,
+        "max_steps defaults to the horizon's steps: {} steps",
+        steps.len()
+    );
     let mut total = 0.0;
     for (i, s) in steps.iter().enumerate() {
         assert_eq!(s["t"].as_u64(), Some(i as u64), "steps are numbered from 0");
-        assert!(policies.contains(&s["policy"].as_str().unwrap().to_string()), "{s}");
-        assert!(actions.contains(&s["action"].as_str().unwrap().to_string()), "{s}");
+        assert!(
+            policies.contains(&s["policy"].as_str().unwrap().to_string()),
+            "{s}"
+        );
+        assert!(
+            actions.contains(&s["action"].as_str().unwrap().to_string()),
+            "{s}"
+        );
         total += s["reward"].as_f64().unwrap();
     }
     let reported = r["total_reward"].as_f64().unwrap();
-    assert!((reported - total).abs() <= 1e-9 * (1.0 + total.abs()), "total_reward {reported} is not the sum {total}");
+    assert!(
+        (reported - total).abs() <= 1e-9 * (1.0 + total.abs()),
+        "total_reward {reported} is not the sum {total}"
+    );
     if let Some(first) = steps.first() {
         assert_eq!(first["state"], "0,0");
-        let d = api.post("/v1/libraries/{id}/decide", &[LIB], json!({"state": "0,0", "discount": horizon(20)})).expect(200).await.json;
-        assert_eq!((&first["policy"], &first["action"]), (&d["policy"], &d["action"]), "step 0 is the decision at the start");
+        let d = api
+            .post(
+                "/v1/libraries/{id}/decide",
+                &[LIB],
+                json!({"state": "0,0", "discount": horizon(20)}),
+            )
+            .expect(200)
+            .await
+            .json;
+        assert_eq!(
+            (&first["policy"], &first["action"]),
+            (&d["policy"], &d["action"]),
+            "step 0 is the decision at the start"
+        );
     }
     let again = api.post(path, &[LIB], body).expect(200).await.json;
     assert_eq!(again, r, "the same seed gives the same run");
 
-    let one = api.post(path, &[LIB], json!({"state": 0, "discount": horizon(20), "max_steps": 1})).expect(200).await.json;
+    let one = api
+        .post(
+            path,
+            &[LIB],
+            json!({"state": 0, "discount": horizon(20), "max_steps": 1}),
+        )
+        .expect(200)
+        .await
+        .json;
     assert!(one["steps"].as_array().unwrap().len() <= 1);
     api.post(path, &[LIB], json!({"state": "0,0", "discount": {"kind": "hyperbolic", "rate": 0.2, "deadline": 30}, "k": 50, "max_steps": 1000}))
         .expect(200)
@@ -1201,21 +1756,52 @@ async fn rollout(api: &Api, summary: &Value) {
         json!({"state": "0,0", "discount": horizon(20), "seed": -1}),
         json!({"state": "0,0", "discount": {"kind": "exponential", "gamma": 2}}),
     ] {
-        api.post(path, &[LIB], body).invalid_by_schema().expect(422).await;
+        api.post(path, &[LIB], body)
+            .invalid_by_schema()
+            .expect(422)
+            .await;
     }
-    api.post(path, &[LIB], json!({"state": "no-such-state", "discount": horizon(20)})).expect(422).await;
-    api.post(path, &["no-such-library"], json!({"state": "0,0", "discount": horizon(20)})).expect(404).await;
-    api.call(Method::POST, path, &[LIB]).raw(Some("text/plain"), "{}").expect(415).await;
-    api.call(Method::POST, path, &[LIB]).raw(Some("application/json"), "{]").expect(400).await;
+    api.post(
+        path,
+        &[LIB],
+        json!({"state": "no-such-state", "discount": horizon(20)}),
+    )
+    .expect(422)
+    .await;
+    api.post(
+        path,
+        &["no-such-library"],
+        json!({"state": "0,0", "discount": horizon(20)}),
+    )
+    .expect(404)
+    .await;
+    api.call(Method::POST, path, &[LIB])
+        .raw(Some("text/plain"), "{}")
+        .expect(415)
+        .await;
+    api.call(Method::POST, path, &[LIB])
+        .raw(Some("application/json"), "{]")
+        .expect(400)
+        .await;
     api.get(path, &[LIB]).expect(405).await;
 }
 
 /// Unknown paths and wrong methods anywhere answer problems too.
 async fn generic_errors(api: &Api) {
     api.get("/no-such-path", &[]).expect(404).await;
-    api.get("/v1/no-such-resource", &[]).header("x-request-id", "req-404").expect(404).await;
+    api.get("/v1/no-such-resource", &[])
+        .header("x-request-id", "req-404")
+        .expect(404)
+        .await;
     api.call(Method::DELETE, "/healthz", &[]).expect(405).await;
-    api.call(Method::POST, "/v1/libraries", &[]).json(json!({})).expect(405).await;
-    api.call(Method::DELETE, "/v1/libraries/{id}", &[LIB]).expect(405).await;
-    api.call(Method::PUT, "/openapi.json", &[]).expect(405).await;
+    api.call(Method::POST, "/v1/libraries", &[])
+        .json(json!({}))
+        .expect(405)
+        .await;
+    api.call(Method::DELETE, "/v1/libraries/{id}", &[LIB])
+        .expect(405)
+        .await;
+    api.call(Method::PUT, "/openapi.json", &[])
+        .expect(405)
+        .await;
 }

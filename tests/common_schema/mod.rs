@@ -30,7 +30,14 @@ pub const ASSERTIONS: &[&str] = &[
 ];
 
 /// Keywords that only describe; they never make an instance invalid.
-pub const ANNOTATIONS: &[&str] = &["description", "title", "default", "examples", "deprecated", "$comment"];
+pub const ANNOTATIONS: &[&str] = &[
+    "description",
+    "title",
+    "default",
+    "examples",
+    "deprecated",
+    "$comment",
+];
 
 /// A validator over one document, against which `$ref`s resolve.
 pub struct Validator<'a> {
@@ -313,9 +320,13 @@ fn has_type(v: &Value, name: &str) -> bool {
 pub fn json_eq(a: &Value, b: &Value) -> bool {
     match (a, b) {
         (Value::Number(x), Value::Number(y)) => x == y || x.as_f64() == y.as_f64(),
-        (Value::Array(x), Value::Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(a, b)| json_eq(a, b)),
+        (Value::Array(x), Value::Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(a, b)| json_eq(a, b))
+        }
         (Value::Object(x), Value::Object(y)) => {
-            x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| json_eq(v, w)))
+            x.len() == y.len()
+                && x.iter()
+                    .all(|(k, v)| y.get(k).is_some_and(|w| json_eq(v, w)))
         }
         _ => a == b,
     }
