@@ -9,14 +9,16 @@ WORKDIR /build
 
 # Dependencies first, against stub sources, so that editing src/ reuses this layer.
 COPY Cargo.toml Cargo.lock ./
-RUN mkdir src \
+RUN mkdir src benches \
     && echo 'fn main() {}' > src/main.rs \
     && touch src/lib.rs \
+    && echo 'fn main() {}' > benches/core.rs \
     && cargo build --release --locked \
-    && rm -rf src
+    && rm -rf src benches
 
 # The crate itself. The binary compiles in the reference library and the OpenAPI document.
 COPY src ./src
+COPY benches ./benches
 COPY api ./api
 COPY policies ./policies
 # The stubs' artifacts are newer than the copied sources; remove them so cargo rebuilds.
