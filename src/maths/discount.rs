@@ -79,4 +79,3 @@ pub enum Discount {
         terms: Vec<(f64, Discount)>,
     },
 }
-

@@ -1,0 +1,217 @@
+//! The weight cache: `F_k(τ)` depends only on (library, spec, k), so it is
+//! computed once and shared by every request that asks for it.
+
+use crate::maths::discount::{Discount, Order};
+use crate::maths::InputError;
+use dashmap::DashMap;
+use std::hash::{Hash, Hasher};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+/// What the weights were computed for. Equality is structural on the parsed
+/// spec, so two spellings of one spec (field order, `1` vs `1.0`) share an entry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WeightKey {
+    /// The loaded library instance (a new one per load, so reloads never
+    /// see stale weights).
+    pub library: u64,
+    /// The order.
+    pub k: Order,
+    /// The spec.
+    pub discount: Discount,
+}
+
+// Parsed specs hold no NaN, so `PartialEq` is an equivalence.
+impl Eq for WeightKey {}
+
+fn hash_f64<H: Hasher>(x: f64, h: &mut H) {
+    // + 0.0 folds −0.0 into 0.0, keeping Hash consistent with ==.
+    (x + 0.0).to_bits().hash(h);
+}
+
+fn hash_opt<H: Hasher>(x: Option<f64>, h: &mut H) {
+    match x {
+        None => 0u8.hash(h),
+        Some(x) => {
+            1u8.hash(h);
+            hash_f64(x, h);
+        }
+    }
+}
+
+fn hash_discount<H: Hasher>(d: &Discount, h: &mut H) {
+    std::mem::discriminant(d).hash(h);
+    match d {
+        Discount::Exponential { gamma, deadline } => {
+            hash_f64(*gamma, h);
+            hash_opt(*deadline, h);
+        }
+        Discount::Hyperbolic {
+            rate,
+            power,
+            deadline,
+        } => {
+            hash_f64(*rate, h);
+            hash_f64(*power, h);
+            hash_opt(*deadline, h);
+        }
+        Discount::Horizon { steps, deadline } => {
+            hash_f64(*steps, h);
+            hash_opt(*deadline, h);
+        }
+        Discount::Window { from, to, deadline } => {
+            hash_f64(*from, h);
+            hash_opt(*to, h);
+            hash_opt(*deadline, h);
+        }
+        Discount::Piecewise { points, deadline } => {
+            points.len().hash(h);
+            for &(x, y) in points {
+                hash_f64(x, h);
+                hash_f64(y, h);
+            }
+            hash_opt(*deadline, h);
+        }
+        Discount::Mixture { terms } => {
+            terms.len().hash(h);
+            for (w, t) in terms {
+                hash_f64(*w, h);
+                hash_discount(t, h);
+            }
+        }
+    }
+}
+
+impl Hash for WeightKey {
+    fn hash<H: Hasher>(&self, h: &mut H) {
+        self.library.hash(h);
+        self.k.hash(h);
+        hash_discount(&self.discount, h);
+    }
+}
+
+/// A bounded map from [`WeightKey`] to weights. When full, about half of the
+/// entries, chosen pseudo-randomly, are dropped: cheap, and fair to no one
+/// spec in particular.
+#[derive(Debug)]
+pub struct WeightCache {
+    map: DashMap<WeightKey, Arc<[f64]>>,
+    capacity: usize,
+    hits: AtomicU64,
+    misses: AtomicU64,
+    evictions: AtomicU64,
+}
+
+impl WeightCache {
+    /// A cache of at most `capacity` entries (0 disables caching).
+    pub fn new(capacity: usize) -> Self {
+        WeightCache {
+            map: DashMap::new(),
+            capacity,
+            hits: AtomicU64::new(0),
+            misses: AtomicU64::new(0),
+            evictions: AtomicU64::new(0),
+        }
+    }
+
+    /// The weights of `key`, computed by `compute` on a miss.
+    ///
+    /// # Errors
+    /// Whatever `compute` returns; errors are not cached.
+    pub fn get_or_compute(
+        &self,
+        key: WeightKey,
+        compute: impl FnOnce(&Discount, Order) -> Result<Vec<f64>, InputError>,
+    ) -> Result<Arc<[f64]>, InputError> {
+        if let Some(w) = self.map.get(&key) {
+            self.hits.fetch_add(1, Ordering::Relaxed);
+            return Ok(Arc::clone(w.value()));
+        }
+        self.misses.fetch_add(1, Ordering::Relaxed);
+        let weights: Arc<[f64]> = compute(&key.discount, key.k)?.into();
+        if self.capacity > 0 {
+            if self.map.len() >= self.capacity {
+                self.evict();
+            }
+            self.map.insert(key, Arc::clone(&weights));
+        }
+        Ok(weights)
+    }
+
+    fn evict(&self) {
+        let mut rng = super::rng::SplitMix64::new(self.evictions.fetch_add(1, Ordering::Relaxed));
+        self.map.retain(|_, _| rng.next_u64() & 1 == 0);
+    }
+
+    /// Drops the entries of library instances no longer in `live`.
+    pub fn retain_libraries(&self, live: &[u64]) {
+        self.map.retain(|k, _| live.contains(&k.library));
+    }
+
+    /// Entries held.
+    pub fn len(&self) -> usize {
+        self.map.len()
+    }
+
+    /// Whether the cache is empty.
+    pub fn is_empty(&self) -> bool {
+        self.map.is_empty()
+    }
+
+    /// Lookups answered from the cache.
+    pub fn hits(&self) -> u64 {
+        self.hits.load(Ordering::Relaxed)
+    }
+
+    /// Lookups that computed the weights.
+    pub fn misses(&self) -> u64 {
+        self.misses.load(Ordering::Relaxed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(steps: f64) -> WeightKey {
+        WeightKey {
+            library: 1,
+            k: Order::Post(30),
+            discount: Discount::Horizon {
+                steps,
+                deadline: None,
+            },
+        }
+    }
+
+    /// A second lookup of one key is a hit and does not recompute.
+    #[test]
+    fn second_lookup_hits() {
+        let c = WeightCache::new(8);
+        let w = c.get_or_compute(key(3.0), |_, _| Ok(vec![1.0, 2.0]));
+        assert_eq!(w.as_deref().ok(), Some(&[1.0, 2.0][..]));
+        let again = c.get_or_compute(key(3.0), |_, _| Ok(vec![9.0]));
+        assert_eq!(again.as_deref().ok(), Some(&[1.0, 2.0][..]));
+        assert_eq!((c.hits(), c.misses()), (1, 1));
+    }
+
+    /// The cache never holds more than its capacity.
+    #[test]
+    fn stays_bounded() {
+        let c = WeightCache::new(16);
+        for i in 0..1000 {
+            let _ = c.get_or_compute(key(f64::from(i)), |_, _| Ok(vec![0.0]));
+            assert!(c.len() <= 16);
+        }
+    }
+
+    /// Errors pass through and are not cached.
+    #[test]
+    fn errors_are_not_cached() {
+        let c = WeightCache::new(8);
+        assert!(c
+            .get_or_compute(key(1.0), |_, _| Err(InputError::new("k", "no")))
+            .is_err());
+        assert!(c.is_empty());
+    }
+}

@@ -1,0 +1,377 @@
+//! `POST /v1/libraries/{id}/decide` and `…/decide/batch`, and the decision
+//! JSON of contract §7 that episodes share.
+
+use super::cache::WeightKey;
+use super::error::{ApiError, Problem};
+use super::extract::{JsonBody, PathParam};
+use super::libraries::library;
+use super::state::{AppState, LoadedLibrary};
+use crate::library::{Decision, Library};
+use crate::maths::discount::{Discount, Order};
+use crate::maths::policy::Action;
+use axum::body::Body;
+use axum::extract::State;
+use axum::http::{header, HeaderValue};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::ser::{SerializeMap, SerializeSeq};
+use serde::{Deserialize, Serialize, Serializer};
+use serde_json::Value;
+use std::sync::Arc;
+
+/// Most requests in one batch.
+pub const MAX_BATCH_ITEMS: usize = 10_000;
+
+/// Batches at least this long are answered off the async threads.
+const BLOCKING_BATCH_ITEMS: usize = 64;
+
+/// A decide request (contract §7).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DecideRequest {
+    state: Value,
+    discount: Value,
+    #[serde(default)]
+    k: Option<Value>,
+    #[serde(default)]
+    policies: Option<Vec<String>>,
+    #[serde(default)]
+    id: Option<Value>,
+}
+
+/// `{"requests": [...]}`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchRequest {
+    requests: Vec<Value>,
+}
+
+/// A request's `state`, as 422 if unknown.
+pub fn resolve_state(lib: &Library, v: &Value) -> Result<usize, ApiError> {
+    Ok(lib.resolve_state(v, "state")?)
+}
+
+/// Checks that `lib` answers order `k`.
+pub fn check_k(lib: &Library, k: Order, path: &str) -> Result<Order, ApiError> {
+    match k {
+        Order::Exact if !lib.is_exact() => Err(ApiError::invalid(
+            path,
+            "k = \"exact\" needs exact timelines, and this library is laplace-only: give an integer k",
+        )),
+        Order::Post(n) if n > lib.max_k() => Err(ApiError::invalid(
+            path,
+            format!("k = {n} is beyond what this library answers: at most {}", lib.max_k()),
+        )),
+        _ => Ok(k),
+    }
+}
+
+/// A request's `k`, or the library's default.
+pub fn prepare_k(lib: &Library, k: Option<&Value>) -> Result<Order, ApiError> {
+    let k = match k {
+        None => lib.default_k,
+        Some(v) => Order::from_json(v, "k")?,
+    };
+    check_k(lib, k, "k")
+}
+
+/// A request's policy subset as indices in library order.
+fn prepare_subset(lib: &Library, names: Option<&[String]>) -> Result<Option<Vec<usize>>, ApiError> {
+    let Some(names) = names else {
+        return Ok(None);
+    };
+    if names.is_empty() {
+        return Err(ApiError::invalid(
+            "policies",
+            "must name at least one policy (or be left out)",
+        ));
+    }
+    let mut idx = Vec::with_capacity(names.len());
+    for (i, name) in names.iter().enumerate() {
+        let p = lib.policy_by_name(name).ok_or_else(|| {
+            ApiError::invalid(format!("policies[{i}]"), format!("unknown policy {name:?}"))
+        })?;
+        if idx.contains(&p) {
+            return Err(ApiError::invalid(
+                format!("policies[{i}]"),
+                format!("policy {name:?} is listed twice"),
+            ));
+        }
+        idx.push(p);
+    }
+    idx.sort_unstable();
+    Ok(Some(idx))
+}
+
+/// The decision at a resolved state, with cached weights.
+pub fn decide_prepared(
+    state: &AppState,
+    loaded: &LoadedLibrary,
+    s: usize,
+    k: Order,
+    discount: Discount,
+    subset: Option<&[usize]>,
+) -> Result<Decision, ApiError> {
+    let key = WeightKey {
+        library: loaded.uid,
+        k,
+        discount,
+    };
+    let weights = state
+        .cache()
+        .get_or_compute(key, |d, k| loaded.lib.weights(d, k))?;
+    let decision = loaded.lib.decide(s, k, &weights, subset);
+    loaded.decisions.record(decision.chosen);
+    Ok(decision)
+}
+
+/// Validates and answers one decide request.
+fn decide_request(
+    state: &AppState,
+    loaded: &LoadedLibrary,
+    req: &DecideRequest,
+) -> Result<Decision, ApiError> {
+    let lib = &loaded.lib;
+    let s = resolve_state(lib, &req.state)?;
+    let discount = Discount::from_json(&req.discount, "discount")?;
+    let k = prepare_k(lib, req.k.as_ref())?;
+    let subset = prepare_subset(lib, req.policies.as_deref())?;
+    decide_prepared(state, loaded, s, k, discount, subset.as_deref())
+}
+
+/// `POST /v1/libraries/{id}/decide`.
+pub async fn decide(
+    State(state): State<AppState>,
+    PathParam(id): PathParam<String>,
+    JsonBody(req): JsonBody<DecideRequest>,
+) -> Result<Response, ApiError> {
+    let loaded = library(&state, &id)?;
+    let decision = decide_request(&state, &loaded, &req)?;
+    Ok(Json(DecisionView::new(&loaded.lib, &decision, req.id.as_ref())).into_response())
+}
+
+/// `POST /v1/libraries/{id}/decide/batch`.
+pub async fn batch(
+    State(state): State<AppState>,
+    PathParam(id): PathParam<String>,
+    JsonBody(req): JsonBody<BatchRequest>,
+) -> Result<Response, ApiError> {
+    let loaded = library(&state, &id)?;
+    let n = req.requests.len();
+    if n > MAX_BATCH_ITEMS {
+        return Err(ApiError::invalid(
+            "requests",
+            format!("{n} requests is more than the {MAX_BATCH_ITEMS} a batch may hold: split it"),
+        ));
+    }
+    let body = if n >= BLOCKING_BATCH_ITEMS {
+        let st = state.clone();
+        tokio::task::spawn_blocking(move || run_batch(&st, &loaded, req.requests))
+            .await
+            .map_err(|e| ApiError::Internal(format!("batch task failed: {e}")))??
+    } else {
+        run_batch(&state, &loaded, req.requests)?
+    };
+    let mut resp = Body::from(body).into_response();
+    resp.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/json"),
+    );
+    Ok(resp)
+}
+
+enum Outcome {
+    Decided(Decision),
+    Failed(Problem),
+}
+
+struct BatchItem {
+    id: Option<Value>,
+    outcome: Outcome,
+}
+
+fn run_batch(
+    state: &AppState,
+    loaded: &Arc<LoadedLibrary>,
+    requests: Vec<Value>,
+) -> Result<Vec<u8>, ApiError> {
+    let items: Vec<BatchItem> = requests
+        .into_iter()
+        .enumerate()
+        .map(|(i, raw)| {
+            let id = raw.get("id").filter(|v| !v.is_null()).cloned();
+            let outcome = match serde_json::from_value::<DecideRequest>(raw) {
+                Err(e) => Outcome::Failed(
+                    ApiError::invalid(format!("requests[{i}]"), e.to_string()).problem(),
+                ),
+                Ok(req) => match decide_request(state, loaded, &req) {
+                    Ok(d) => Outcome::Decided(d),
+                    Err(e) => Outcome::Failed(e.problem()),
+                },
+            };
+            BatchItem { id, outcome }
+        })
+        .collect();
+    let body = BatchBody {
+        lib: &loaded.lib,
+        items: &items,
+    };
+    serde_json::to_vec(&body).map_err(|e| ApiError::Internal(format!("cannot encode a batch: {e}")))
+}
+
+struct BatchBody<'a> {
+    lib: &'a Library,
+    items: &'a [BatchItem],
+}
+
+impl Serialize for BatchBody<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        struct Results<'a>(&'a BatchBody<'a>);
+        impl Serialize for Results<'_> {
+            fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                let mut seq = s.serialize_seq(Some(self.0.items.len()))?;
+                for item in self.0.items {
+                    match &item.outcome {
+                        Outcome::Decided(d) => seq.serialize_element(&DecisionView::new(
+                            self.0.lib,
+                            d,
+                            item.id.as_ref(),
+                        ))?,
+                        Outcome::Failed(p) => seq.serialize_element(&ItemError {
+                            error: p,
+                            id: item.id.as_ref(),
+                        })?,
+                    }
+                }
+                seq.end()
+            }
+        }
+        let mut map = s.serialize_map(Some(1))?;
+        map.serialize_entry("results", &Results(self))?;
+        map.end()
+    }
+}
+
+#[derive(Serialize)]
+struct ItemError<'a> {
+    error: &'a Problem,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    id: Option<&'a Value>,
+}
+
+/// `k` as JSON: a number, or `"exact"`.
+#[derive(Debug, Clone, Copy)]
+pub struct KJson(pub Order);
+
+impl Serialize for KJson {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self.0 {
+            Order::Post(k) => s.serialize_u32(k),
+            Order::Exact => s.serialize_str("exact"),
+        }
+    }
+}
+
+/// The decision JSON of contract §7, borrowing from the library.
+pub struct DecisionView<'a> {
+    lib: &'a Library,
+    decision: &'a Decision,
+    id: Option<&'a Value>,
+}
+
+impl<'a> DecisionView<'a> {
+    /// The view of `decision` on `lib`, echoing `id` if given.
+    pub fn new(lib: &'a Library, decision: &'a Decision, id: Option<&'a Value>) -> Self {
+        DecisionView { lib, decision, id }
+    }
+}
+
+fn action_at(lib: &Library, policy: usize, state: usize) -> Option<&Action> {
+    lib.policies.get(policy)?.actions.get(state)
+}
+
+fn action_name(lib: &Library, action: Option<usize>) -> Option<&str> {
+    action.and_then(|a| lib.actions.get(a)).map(String::as_str)
+}
+
+impl Serialize for DecisionView<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let (lib, d) = (self.lib, self.decision);
+        let chosen = d.chosen;
+        let policy = chosen
+            .and_then(|p| lib.policies.get(p))
+            .map(|p| p.name.as_str());
+        let action = chosen
+            .and_then(|p| action_at(lib, p, d.state))
+            .and_then(|a| action_name(lib, a.most_probable()));
+        let value = chosen
+            .and_then(|p| d.values.iter().find(|(q, _)| *q == p))
+            .map(|(_, v)| *v);
+        let mut map = s.serialize_map(None)?;
+        map.serialize_entry(
+            "state",
+            lib.states.get(d.state).map(String::as_str).unwrap_or(""),
+        )?;
+        map.serialize_entry("policy", &policy)?;
+        map.serialize_entry("action", &action)?;
+        map.serialize_entry("value", &value)?;
+        map.serialize_entry("k", &KJson(d.k))?;
+        map.serialize_entry("values", &ValuesView { lib, decision: d })?;
+        if let Some(id) = self.id {
+            map.serialize_entry("id", id)?;
+        }
+        map.end()
+    }
+}
+
+struct ValuesView<'a> {
+    lib: &'a Library,
+    decision: &'a Decision,
+}
+
+impl Serialize for ValuesView<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let (lib, d) = (self.lib, self.decision);
+        let mut seq = s.serialize_seq(Some(d.values.len()))?;
+        for &(p, value) in &d.values {
+            let act = action_at(lib, p, d.state);
+            seq.serialize_element(&PolicyValue {
+                policy: lib.policies.get(p).map(|p| p.name.as_str()).unwrap_or(""),
+                value,
+                action: act.and_then(|a| action_name(lib, a.most_probable())),
+                action_probs: match act {
+                    Some(Action::Stochastic(dist)) => Some(Probs { lib, dist }),
+                    _ => None,
+                },
+            })?;
+        }
+        seq.end()
+    }
+}
+
+#[derive(Serialize)]
+struct PolicyValue<'a> {
+    policy: &'a str,
+    value: f64,
+    action: Option<&'a str>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    action_probs: Option<Probs<'a>>,
+}
+
+struct Probs<'a> {
+    lib: &'a Library,
+    dist: &'a [(usize, f64)],
+}
+
+impl Serialize for Probs<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut map = s.serialize_map(Some(self.dist.len()))?;
+        for &(a, p) in self.dist {
+            map.serialize_entry(
+                self.lib.actions.get(a).map(String::as_str).unwrap_or(""),
+                &p,
+            )?;
+        }
+        map.end()
+    }
+}

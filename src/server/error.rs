@@ -1,0 +1,207 @@
+//! The one error type of the service and its RFC 9457 `application/problem+json`
+//! rendering.
+
+use crate::maths::InputError;
+use axum::http::{header, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+
+/// Prefix of every problem `type`; the slug of [`ApiError::slug`] follows.
+pub const PROBLEM_TYPE_BASE: &str = "https://fechner.dev/problems/";
+
+/// Seconds a client is asked to wait when the episode table is full.
+pub const EPISODES_FULL_RETRY_AFTER_SECS: u64 = 30;
+
+/// Everything a request can fail with.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ApiError {
+    /// The body is not JSON (400).
+    MalformedJson(String),
+    /// The query string does not parse (400).
+    BadQuery(String),
+    /// A missing or wrong admin token (401).
+    Unauthorized,
+    /// No library with this id (404).
+    UnknownLibrary(String),
+    /// No live episode with this id (404).
+    UnknownEpisode(String),
+    /// No route for this path (404).
+    NoRoute(String),
+    /// The route exists but not for this method (405).
+    MethodNotAllowed(String),
+    /// The body is larger than the limit, in bytes (413).
+    PayloadTooLarge(usize),
+    /// The body is not `application/json` (415).
+    UnsupportedMediaType,
+    /// Well-formed but invalid input, with the JSON path at fault (422).
+    Invalid(InputError),
+    /// Reloading refused: a file did not validate (422); the old set stays.
+    ReloadFailed(String),
+    /// The episode table is full (503).
+    EpisodesFull,
+    /// The libraries are not loaded yet (503).
+    NotReady,
+    /// The request took longer than the configured timeout (503).
+    Timeout,
+    /// A fault of the service itself (500): logged, answered generically.
+    Internal(String),
+}
+
+impl ApiError {
+    /// A 422 at `path` saying `message`.
+    pub fn invalid(path: impl Into<String>, message: impl Into<String>) -> ApiError {
+        ApiError::Invalid(InputError::new(path, message))
+    }
+
+    /// The HTTP status.
+    pub fn status(&self) -> StatusCode {
+        match self {
+            ApiError::MalformedJson(_) | ApiError::BadQuery(_) => StatusCode::BAD_REQUEST,
+            ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::UnknownLibrary(_) | ApiError::UnknownEpisode(_) | ApiError::NoRoute(_) => {
+                StatusCode::NOT_FOUND
+            }
+            ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
+            ApiError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            ApiError::Invalid(_) | ApiError::ReloadFailed(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::EpisodesFull | ApiError::NotReady | ApiError::Timeout => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    /// A stable, short name of the kind of error: the last segment of the
+    /// problem `type`, and the `kind` label of the error metric.
+    pub fn slug(&self) -> &'static str {
+        match self {
+            ApiError::MalformedJson(_) => "malformed-json",
+            ApiError::BadQuery(_) => "bad-query",
+            ApiError::Unauthorized => "unauthorized",
+            ApiError::UnknownLibrary(_) => "unknown-library",
+            ApiError::UnknownEpisode(_) => "unknown-episode",
+            ApiError::NoRoute(_) => "not-found",
+            ApiError::MethodNotAllowed(_) => "method-not-allowed",
+            ApiError::PayloadTooLarge(_) => "payload-too-large",
+            ApiError::UnsupportedMediaType => "unsupported-media-type",
+            ApiError::Invalid(_) => "invalid-input",
+            ApiError::ReloadFailed(_) => "reload-failed",
+            ApiError::EpisodesFull => "episodes-full",
+            ApiError::NotReady => "not-ready",
+            ApiError::Timeout => "timeout",
+            ApiError::Internal(_) => "internal",
+        }
+    }
+
+    fn title(&self) -> &'static str {
+        match self {
+            ApiError::MalformedJson(_) => "malformed JSON",
+            ApiError::BadQuery(_) => "unparseable query string",
+            ApiError::Unauthorized => "missing or wrong admin token",
+            ApiError::UnknownLibrary(_) => "unknown library",
+            ApiError::UnknownEpisode(_) => "unknown episode",
+            ApiError::NoRoute(_) => "not found",
+            ApiError::MethodNotAllowed(_) => "method not allowed",
+            ApiError::PayloadTooLarge(_) => "body too large",
+            ApiError::UnsupportedMediaType => "unsupported media type",
+            ApiError::Invalid(_) => "invalid input",
+            ApiError::ReloadFailed(_) => "reload refused",
+            ApiError::EpisodesFull => "too many live episodes",
+            ApiError::NotReady => "not ready",
+            ApiError::Timeout => "request timed out",
+            ApiError::Internal(_) => "internal error",
+        }
+    }
+
+    fn detail(&self) -> String {
+        match self {
+            ApiError::MalformedJson(m) => format!("the body is not valid JSON: {m}"),
+            ApiError::BadQuery(m) => format!("the query string does not parse: {m}"),
+            ApiError::Unauthorized => "send the admin token as `Authorization: Bearer $FECHNER_ADMIN_TOKEN`".into(),
+            ApiError::UnknownLibrary(id) => format!("no library {id:?}: GET /v1/libraries lists them"),
+            ApiError::UnknownEpisode(id) => {
+                format!("no live episode {id:?}: it ended, was deleted, or timed out; start one with POST /v1/libraries/{{id}}/episodes")
+            }
+            ApiError::NoRoute(path) => format!("no route {path:?}: GET /openapi.json lists the API"),
+            ApiError::MethodNotAllowed(m) => format!("method {m} is not allowed here: see the Allow header"),
+            ApiError::PayloadTooLarge(limit) => format!("the body is larger than {limit} bytes"),
+            ApiError::UnsupportedMediaType => {
+                "the body must be JSON: send it with `curl --json` or `-H 'content-type: application/json'`".into()
+            }
+            ApiError::Invalid(e) => e.to_string(),
+            ApiError::ReloadFailed(m) => format!("{m}; the libraries in service are unchanged"),
+            ApiError::EpisodesFull => "the episode table is full: end episodes with DELETE /v1/episodes/{id}, or retry later".into(),
+            ApiError::NotReady => "the libraries are still loading; retry shortly".into(),
+            ApiError::Timeout => "the request took longer than the service's timeout; ask for less work (fewer items, fewer steps)".into(),
+            ApiError::Internal(_) => "the service failed to answer this request; it has been logged".into(),
+        }
+    }
+
+    /// The problem document (RFC 9457).
+    pub fn problem(&self) -> Problem {
+        Problem {
+            kind: format!("{PROBLEM_TYPE_BASE}{}", self.slug()),
+            title: self.title(),
+            status: self.status().as_u16(),
+            detail: self.detail(),
+        }
+    }
+}
+
+impl From<InputError> for ApiError {
+    fn from(e: InputError) -> Self {
+        ApiError::Invalid(e)
+    }
+}
+
+/// An RFC 9457 problem document.
+#[derive(Debug, Clone, Serialize)]
+pub struct Problem {
+    /// `type`: a URI naming the kind of problem.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// A short summary of the kind.
+    pub title: &'static str,
+    /// The HTTP status.
+    pub status: u16,
+    /// What went wrong and what to fix.
+    pub detail: String,
+}
+
+/// Marks a response as an error of this kind, for the error metric.
+#[derive(Debug, Clone, Copy)]
+pub struct ErrorKind(pub &'static str);
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        if let ApiError::Internal(m) = &self {
+            tracing::error!(error = %m, "internal error");
+        }
+        let problem = self.problem();
+        let body = serde_json::to_vec(&problem).unwrap_or_default();
+        let mut resp = (self.status(), body).into_response();
+        let headers = resp.headers_mut();
+        headers.insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/problem+json"),
+        );
+        match self {
+            ApiError::EpisodesFull => {
+                headers.insert(
+                    header::RETRY_AFTER,
+                    HeaderValue::from(EPISODES_FULL_RETRY_AFTER_SECS),
+                );
+            }
+            ApiError::NotReady | ApiError::Timeout => {
+                headers.insert(header::RETRY_AFTER, HeaderValue::from(1u64));
+            }
+            ApiError::Unauthorized => {
+                headers.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+            }
+            _ => {}
+        }
+        resp.extensions_mut().insert(ErrorKind(self.slug()));
+        resp
+    }
+}

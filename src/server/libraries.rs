@@ -1,0 +1,174 @@
+//! `GET /v1/libraries`, `GET /v1/libraries/{id}` and the timeline route.
+
+use super::decide::{check_k, KJson};
+use super::error::ApiError;
+use super::extract::{PathParam, QueryParams};
+use super::state::{AppState, LoadedLibrary};
+use crate::maths::discount::Order;
+use axum::extract::State;
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Fewest and most points of a Post-k timeline.
+pub const TIMELINE_POINTS: std::ops::RangeInclusive<u32> = 2..=4096;
+/// Points of a Post-k timeline when the query gives none.
+pub const DEFAULT_TIMELINE_POINTS: u32 = 64;
+
+/// The library `id` of the registry in service now.
+///
+/// # Errors
+/// 503 before the libraries are loaded, 404 for an unknown id.
+pub fn library(state: &AppState, id: &str) -> Result<Arc<LoadedLibrary>, ApiError> {
+    if !state.is_ready() {
+        return Err(ApiError::NotReady);
+    }
+    state
+        .registry()
+        .get(id)
+        .cloned()
+        .ok_or_else(|| ApiError::UnknownLibrary(id.to_string()))
+}
+
+/// A library summary (contract §7).
+#[derive(Debug, Serialize)]
+pub struct Summary<'a> {
+    id: &'a str,
+    name: &'a str,
+    states: usize,
+    policies: Vec<&'a str>,
+    actions: &'a [String],
+    gammas: usize,
+    horizon: usize,
+    timeline_source: &'static str,
+    has_model: bool,
+    default_k: KJson,
+    max_k: u32,
+}
+
+fn summary(l: &LoadedLibrary) -> Summary<'_> {
+    let lib = &l.lib;
+    Summary {
+        id: &l.id,
+        name: &lib.name,
+        states: lib.n_states(),
+        policies: lib.policies.iter().map(|p| p.name.as_str()).collect(),
+        actions: &lib.actions,
+        gammas: lib.gammas.len(),
+        horizon: lib.horizon,
+        timeline_source: if lib.is_exact() { "exact" } else { "laplace" },
+        has_model: lib.model.is_some(),
+        default_k: KJson(lib.default_k),
+        max_k: lib.max_k(),
+    }
+}
+
+#[derive(Serialize)]
+struct List<'a> {
+    libraries: Vec<Summary<'a>>,
+}
+
+/// `GET /v1/libraries`.
+pub async fn list(State(state): State<AppState>) -> Result<Response, ApiError> {
+    if !state.is_ready() {
+        return Err(ApiError::NotReady);
+    }
+    let registry = state.registry();
+    let libraries: Vec<Summary<'_>> = registry.libraries().iter().map(|l| summary(l)).collect();
+    Ok(Json(List { libraries }).into_response())
+}
+
+/// `GET /v1/libraries/{id}`.
+pub async fn get(
+    State(state): State<AppState>,
+    PathParam(id): PathParam<String>,
+) -> Result<Response, ApiError> {
+    let loaded = library(&state, &id)?;
+    Ok(Json(summary(&loaded)).into_response())
+}
+
+/// The timeline query.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimelineQuery {
+    state: String,
+    policy: String,
+    #[serde(default)]
+    k: Option<String>,
+    #[serde(default)]
+    points: Option<u32>,
+}
+
+#[derive(Serialize)]
+struct TimelineBody<'a> {
+    state: &'a str,
+    policy: &'a str,
+    k: KJson,
+    tau: Taus,
+    g: Vec<f64>,
+}
+
+/// τ of a timeline: the integers 1..=H for the exact one, τ* for Post-k.
+#[derive(Serialize)]
+#[serde(untagged)]
+enum Taus {
+    Steps(Vec<usize>),
+    Star(Vec<f64>),
+}
+
+/// `GET /v1/libraries/{id}/timeline?state=S&policy=P&k=K&points=N`.
+pub async fn timeline(
+    State(state): State<AppState>,
+    PathParam(id): PathParam<String>,
+    QueryParams(q): QueryParams<TimelineQuery>,
+) -> Result<Response, ApiError> {
+    let loaded = library(&state, &id)?;
+    let lib = &loaded.lib;
+    let s = lib
+        .resolve_state_text(&q.state)
+        .ok_or_else(|| ApiError::invalid("state", format!("unknown state {:?}", q.state)))?;
+    let p = lib
+        .policy_by_name(&q.policy)
+        .ok_or_else(|| ApiError::invalid("policy", format!("unknown policy {:?}", q.policy)))?;
+    let k = match &q.k {
+        None => lib.default_k,
+        Some(text) => Order::parse(text).map_err(|e| ApiError::invalid("k", e.message))?,
+    };
+    let k = check_k(lib, k, "k")?;
+    let (tau, g) = match k {
+        Order::Exact => {
+            let g = lib
+                .exact_timeline(s, p)
+                .ok_or_else(|| ApiError::invalid("k", "this library has no exact timelines"))?
+                .to_vec();
+            (Taus::Steps((1..=g.len()).collect()), g)
+        }
+        Order::Post(k) => {
+            let n = q.points.unwrap_or(DEFAULT_TIMELINE_POINTS);
+            if !TIMELINE_POINTS.contains(&n) {
+                return Err(ApiError::invalid(
+                    "points",
+                    format!(
+                        "points = {n} is out of range: give {} to {}",
+                        TIMELINE_POINTS.start(),
+                        TIMELINE_POINTS.end()
+                    ),
+                ));
+            }
+            let h = lib.horizon as f64;
+            let last = f64::from(n - 1);
+            let tau: Vec<f64> = (0..n).map(|i| h.powf(f64::from(i) / last)).collect();
+            let g = lib.post_timeline(s, p, k, &tau)?;
+            (Taus::Star(tau), g)
+        }
+    };
+    let body = TimelineBody {
+        state: lib.states.get(s).map(String::as_str).unwrap_or(""),
+        policy: &q.policy,
+        k: KJson(k),
+        tau,
+        g,
+    };
+    Ok(Json(body).into_response())
+}

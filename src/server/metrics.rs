@@ -1,0 +1,278 @@
+//! Counters for `GET /metrics` (Prometheus text format 0.0.4), kept with
+//! atomics and rendered by hand.
+
+use super::error::ErrorKind;
+use super::state::AppState;
+use axum::extract::{MatchedPath, Request, State};
+use axum::http::{header, HeaderValue};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use dashmap::DashMap;
+use std::fmt::Write as _;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// Upper bounds of the latency histogram, in seconds.
+const LATENCY_BUCKETS: [f64; 12] = [
+    0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.5, 1.0,
+];
+
+/// Route label of requests no route matched.
+const UNMATCHED: &str = "unmatched";
+
+#[derive(Debug, Default)]
+struct RouteStats {
+    by_status: Mutex<Vec<(u16, u64)>>,
+    buckets: [AtomicU64; LATENCY_BUCKETS.len()],
+    count: AtomicU64,
+    sum_nanos: AtomicU64,
+}
+
+/// Decisions counted per policy of one library, plus those where no policy acted.
+#[derive(Debug)]
+pub struct DecisionCounters {
+    policies: Vec<String>,
+    chosen: Vec<AtomicU64>,
+    none: AtomicU64,
+}
+
+impl DecisionCounters {
+    /// Counters for these policy names.
+    pub fn new(policies: Vec<String>) -> Self {
+        let chosen = policies.iter().map(|_| AtomicU64::new(0)).collect();
+        DecisionCounters {
+            policies,
+            chosen,
+            none: AtomicU64::new(0),
+        }
+    }
+
+    /// Whether these counters are for exactly these policy names.
+    pub fn fits(&self, policies: &[String]) -> bool {
+        self.policies == policies
+    }
+
+    /// Counts one decision (`None`: no policy acted).
+    pub fn record(&self, chosen: Option<usize>) {
+        match chosen.and_then(|p| self.chosen.get(p)) {
+            Some(c) => c.fetch_add(1, Ordering::Relaxed),
+            None => self.none.fetch_add(1, Ordering::Relaxed),
+        };
+    }
+}
+
+/// Every counter of the service.
+#[derive(Debug, Default)]
+pub struct Metrics {
+    routes: DashMap<String, RouteStats>,
+    errors: DashMap<&'static str, AtomicU64>,
+}
+
+impl Metrics {
+    fn record(&self, route: &str, status: u16, seconds: f64, error: Option<&'static str>) {
+        if !self.routes.contains_key(route) {
+            self.routes.entry(route.to_string()).or_default();
+        }
+        if let Some(stats) = self.routes.get(route) {
+            if let Ok(mut by) = stats.by_status.lock() {
+                match by.iter_mut().find(|(s, _)| *s == status) {
+                    Some((_, n)) => *n += 1,
+                    None => by.push((status, 1)),
+                }
+            }
+            for (i, bound) in LATENCY_BUCKETS.iter().enumerate() {
+                if seconds <= *bound {
+                    stats.buckets[i].fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            stats.count.fetch_add(1, Ordering::Relaxed);
+            stats
+                .sum_nanos
+                .fetch_add((seconds * 1e9) as u64, Ordering::Relaxed);
+        }
+        if let Some(kind) = error {
+            self.errors
+                .entry(kind)
+                .or_default()
+                .fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// The route a response came from, copied out of the request by a route layer.
+#[derive(Debug, Clone)]
+pub struct RouteLabel(pub MatchedPath);
+
+/// Route layer: tags the response with its route.
+pub async fn tag_route(req: Request, next: Next) -> Response {
+    let route = req.extensions().get::<MatchedPath>().cloned();
+    let mut resp = next.run(req).await;
+    if let Some(r) = route {
+        resp.extensions_mut().insert(RouteLabel(r));
+    }
+    resp
+}
+
+/// Outer layer: times every request and counts it by route and status.
+pub async fn track(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    let start = Instant::now();
+    let resp = next.run(req).await;
+    let seconds = start.elapsed().as_secs_f64();
+    let route = resp
+        .extensions()
+        .get::<RouteLabel>()
+        .map_or(UNMATCHED, |r| r.0.as_str());
+    let error = resp.extensions().get::<ErrorKind>().map(|e| e.0);
+    state
+        .metrics()
+        .record(route, resp.status().as_u16(), seconds, error);
+    resp
+}
+
+fn escape(label: &str) -> String {
+    label
+        .replace('\\', "\\\\")
+        .replace('"', "\\\"")
+        .replace('\n', "\\n")
+}
+
+/// `GET /metrics`.
+pub async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
+    let text = render(&state);
+    (
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
+        )],
+        text,
+    )
+}
+
+fn render(state: &AppState) -> String {
+    let m = state.metrics();
+    let mut out = String::with_capacity(4096);
+    let mut routes: Vec<_> = m.routes.iter().map(|e| e.key().clone()).collect();
+    routes.sort();
+
+    let _ = writeln!(
+        out,
+        "# HELP fechner_requests_total HTTP requests answered, by route and status."
+    );
+    let _ = writeln!(out, "# TYPE fechner_requests_total counter");
+    for r in &routes {
+        if let Some(stats) = m.routes.get(r) {
+            let mut by = stats
+                .by_status
+                .lock()
+                .map(|v| v.clone())
+                .unwrap_or_default();
+            by.sort_unstable();
+            for (status, n) in by {
+                let _ = writeln!(
+                    out,
+                    "fechner_requests_total{{route=\"{}\",status=\"{status}\"}} {n}",
+                    escape(r)
+                );
+            }
+        }
+    }
+
+    let _ = writeln!(
+        out,
+        "# HELP fechner_request_duration_seconds Time to answer a request, by route."
+    );
+    let _ = writeln!(out, "# TYPE fechner_request_duration_seconds histogram");
+    for r in &routes {
+        if let Some(stats) = m.routes.get(r) {
+            let route = escape(r);
+            for (i, bound) in LATENCY_BUCKETS.iter().enumerate() {
+                let n = stats.buckets[i].load(Ordering::Relaxed);
+                let _ = writeln!(out, "fechner_request_duration_seconds_bucket{{route=\"{route}\",le=\"{bound}\"}} {n}");
+            }
+            let count = stats.count.load(Ordering::Relaxed);
+            let sum = stats.sum_nanos.load(Ordering::Relaxed) as f64 / 1e9;
+            let _ = writeln!(
+                out,
+                "fechner_request_duration_seconds_bucket{{route=\"{route}\",le=\"+Inf\"}} {count}"
+            );
+            let _ = writeln!(
+                out,
+                "fechner_request_duration_seconds_sum{{route=\"{route}\"}} {sum}"
+            );
+            let _ = writeln!(
+                out,
+                "fechner_request_duration_seconds_count{{route=\"{route}\"}} {count}"
+            );
+        }
+    }
+
+    let _ = writeln!(out, "# HELP fechner_decisions_total Decisions made, by library and chosen policy (\"\" where none acted).");
+    let _ = writeln!(out, "# TYPE fechner_decisions_total counter");
+    let registry = state.registry();
+    for lib in registry.libraries() {
+        let c = &lib.decisions;
+        let id = escape(&lib.id);
+        for (name, n) in c.policies.iter().zip(&c.chosen) {
+            let _ = writeln!(
+                out,
+                "fechner_decisions_total{{library=\"{id}\",policy=\"{}\"}} {}",
+                escape(name),
+                n.load(Ordering::Relaxed)
+            );
+        }
+        let _ = writeln!(
+            out,
+            "fechner_decisions_total{{library=\"{id}\",policy=\"\"}} {}",
+            c.none.load(Ordering::Relaxed)
+        );
+    }
+
+    let cache = state.cache();
+    let _ = writeln!(
+        out,
+        "# HELP fechner_weight_cache_hits_total Weight vectors served from the cache."
+    );
+    let _ = writeln!(out, "# TYPE fechner_weight_cache_hits_total counter");
+    let _ = writeln!(out, "fechner_weight_cache_hits_total {}", cache.hits());
+    let _ = writeln!(
+        out,
+        "# HELP fechner_weight_cache_misses_total Weight vectors computed."
+    );
+    let _ = writeln!(out, "# TYPE fechner_weight_cache_misses_total counter");
+    let _ = writeln!(out, "fechner_weight_cache_misses_total {}", cache.misses());
+    let _ = writeln!(
+        out,
+        "# HELP fechner_weight_cache_entries Weight vectors held."
+    );
+    let _ = writeln!(out, "# TYPE fechner_weight_cache_entries gauge");
+    let _ = writeln!(out, "fechner_weight_cache_entries {}", cache.len());
+
+    let _ = writeln!(
+        out,
+        "# HELP fechner_live_episodes Episodes started and not yet ended."
+    );
+    let _ = writeln!(out, "# TYPE fechner_live_episodes gauge");
+    let _ = writeln!(out, "fechner_live_episodes {}", state.episodes().live());
+
+    let _ = writeln!(out, "# HELP fechner_libraries Libraries in service.");
+    let _ = writeln!(out, "# TYPE fechner_libraries gauge");
+    let _ = writeln!(out, "fechner_libraries {}", registry.libraries().len());
+
+    let _ = writeln!(out, "# HELP fechner_errors_total Error responses, by kind.");
+    let _ = writeln!(out, "# TYPE fechner_errors_total counter");
+    let mut kinds: Vec<(&'static str, u64)> = m
+        .errors
+        .iter()
+        .map(|e| (*e.key(), e.value().load(Ordering::Relaxed)))
+        .collect();
+    kinds.sort_unstable();
+    for (kind, n) in kinds {
+        let _ = writeln!(out, "fechner_errors_total{{kind=\"{kind}\"}} {n}");
+    }
+    out
+}
+
+/// Shared decision counters, carried over a reload when a library keeps its
+/// id and policy names.
+pub type SharedCounters = Arc<DecisionCounters>;

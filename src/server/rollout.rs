@@ -1,0 +1,173 @@
+//! `POST /v1/libraries/{id}/rollout`: Algorithm 1 run inside the service on
+//! the library's model, re-selecting the policy at every step under the
+//! shifted spec.
+
+use super::decide::{decide_prepared, prepare_k, resolve_state};
+use super::error::ApiError;
+use super::extract::{JsonBody, PathParam};
+use super::libraries::library;
+use super::rng::SplitMix64;
+use super::state::{AppState, LoadedLibrary};
+use crate::maths::discount::{Discount, Order};
+use crate::maths::policy::Action;
+use axum::extract::State;
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::sync::Arc;
+
+/// Most steps of one rollout.
+pub const MAX_ROLLOUT_STEPS: u64 = 100_000;
+
+/// `{"state", "discount", "k"?, "max_steps"?, "seed"?}`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RolloutRequest {
+    state: Value,
+    discount: Value,
+    #[serde(default)]
+    k: Option<Value>,
+    #[serde(default)]
+    max_steps: Option<u64>,
+    #[serde(default)]
+    seed: Option<u64>,
+}
+
+#[derive(Debug, Serialize)]
+struct Step<'a> {
+    t: u64,
+    state: &'a str,
+    policy: &'a str,
+    action: &'a str,
+    reward: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct RolloutBody<'a> {
+    steps: Vec<Step<'a>>,
+    total_reward: f64,
+    terminated: bool,
+    final_state: &'a str,
+}
+
+/// The default number of steps: where the spec ends, else the library's horizon.
+fn default_steps(discount: &Discount, horizon: usize) -> u64 {
+    match discount.natural_end() {
+        Some(end) if end.is_finite() && end >= 0.0 => (end.ceil() as u64).min(MAX_ROLLOUT_STEPS),
+        _ => (horizon as u64).min(MAX_ROLLOUT_STEPS),
+    }
+}
+
+/// `POST /v1/libraries/{id}/rollout`.
+pub async fn rollout(
+    State(state): State<AppState>,
+    PathParam(id): PathParam<String>,
+    JsonBody(req): JsonBody<RolloutRequest>,
+) -> Result<Response, ApiError> {
+    let loaded = library(&state, &id)?;
+    let lib = &loaded.lib;
+    if lib.model.is_none() {
+        return Err(ApiError::invalid(
+            "",
+            format!("library {id:?} has no model, so it cannot run rollouts: build it from an MDP file to include one"),
+        ));
+    }
+    let start = resolve_state(lib, &req.state)?;
+    let discount = Discount::from_json(&req.discount, "discount")?;
+    let k = prepare_k(lib, req.k.as_ref())?;
+    let max_steps = match req.max_steps {
+        Some(n) if n > MAX_ROLLOUT_STEPS => {
+            return Err(ApiError::invalid(
+                "max_steps",
+                format!("max_steps = {n} is more than {MAX_ROLLOUT_STEPS}"),
+            ))
+        }
+        Some(n) => n,
+        None => default_steps(&discount, lib.horizon),
+    };
+    let seed = req.seed.unwrap_or(0);
+    let st = state.clone();
+    tokio::task::spawn_blocking(move || run(&st, &loaded, start, discount, k, max_steps, seed))
+        .await
+        .map_err(|e| ApiError::Internal(format!("rollout task failed: {e}")))?
+}
+
+fn run(
+    state: &AppState,
+    loaded: &Arc<LoadedLibrary>,
+    start: usize,
+    discount: Discount,
+    k: Order,
+    max_steps: u64,
+    seed: u64,
+) -> Result<Response, ApiError> {
+    let lib = &loaded.lib;
+    let Some(model) = lib.model.as_ref() else {
+        return Err(ApiError::invalid("", "this library has no model"));
+    };
+    let mdp = &model.mdp;
+    let label = |s: usize| lib.states.get(s).map(String::as_str).unwrap_or("");
+    let mut rng = SplitMix64::new(seed);
+    let mut s = start;
+    let mut steps = Vec::new();
+    let mut total = 0.0;
+    let mut terminated = false;
+    let mut t = 0u64;
+    while t < max_steps {
+        if mdp.terminal.get(s).copied().unwrap_or(true) {
+            terminated = true;
+            break;
+        }
+        let decision = decide_prepared(state, loaded, s, k, discount.shifted(t), None)?;
+        let Some(policy) = decision.chosen.and_then(|p| lib.policies.get(p)) else {
+            break;
+        };
+        let action = match policy.actions.get(s) {
+            Some(Action::Det(a)) => Some(*a),
+            Some(Action::Stochastic(dist)) => rng
+                .pick(dist.iter().map(|&(_, q)| q))
+                .and_then(|i| dist.get(i))
+                .map(|&(a, _)| a),
+            _ => None,
+        };
+        let Some(a) = action else { break };
+        let Some(outcomes) = mdp
+            .transitions
+            .get(s)
+            .and_then(|row| row.get(a))
+            .and_then(Option::as_ref)
+        else {
+            break;
+        };
+        let Some(o) = rng
+            .pick(outcomes.iter().map(|o| o.prob))
+            .and_then(|i| outcomes.get(i).copied())
+        else {
+            break;
+        };
+        steps.push(Step {
+            t,
+            state: label(s),
+            policy: &policy.name,
+            action: lib.actions.get(a).map(String::as_str).unwrap_or(""),
+            reward: o.reward,
+        });
+        total += o.reward;
+        s = o.next;
+        t += 1;
+        if o.done {
+            terminated = true;
+            break;
+        }
+    }
+    // A terminal state reached on the last allowed step still ends the episode.
+    terminated = terminated || mdp.terminal.get(s).copied().unwrap_or(false);
+    let body = RolloutBody {
+        steps,
+        total_reward: total,
+        terminated,
+        final_state: label(s),
+    };
+    Ok(Json(body).into_response())
+}
