@@ -139,24 +139,13 @@ impl Library {
 
     /// The decision at `state` with weights from [`Library::weights`] for
     /// `k`, over `subset` (policy indices, in library order) or all policies.
-    pub fn decide(
-        &self,
-        state: usize,
-        k: Order,
-        weights: &[f64],
-        subset: Option<&[usize]>,
-    ) -> Decision {
+    pub fn decide(&self, state: usize, k: Order, weights: &[f64], subset: Option<&[usize]>) -> Decision {
         let _ = weights;
         let values = match subset {
             Some(s) => s.iter().map(|&p| (p, 0.0)).collect(),
             None => (0..self.policies.len()).map(|p| (p, 0.0)).collect(),
         };
-        Decision {
-            state,
-            k,
-            chosen: None,
-            values,
-        }
+        Decision { state, k, chosen: None, values }
     }
 
     /// Parses and validates a library from JSON bytes; `source` names it in errors.
@@ -207,37 +196,27 @@ impl Library {
                 .ok_or_else(|| {
                     InputError::new(
                         path,
-                        format!(
-                            "state index {n} is out of range: this library has {} states (0..{})",
-                            self.n_states(),
-                            self.n_states()
-                        ),
+                        format!("state index {n} is out of range: this library has {} states (0..{})", self.n_states(), self.n_states()),
                     )
                 }),
-            _ => Err(InputError::new(
-                path,
-                "must be a state label (string) or a state index (number)",
-            )),
+            _ => Err(InputError::new(path, "must be a state label (string) or a state index (number)")),
         }
     }
 
     /// A state given as text (CLI argument, query string): label first, then index.
     pub fn resolve_state_text(&self, text: &str) -> Option<usize> {
-        self.state_by_label(text)
-            .or_else(|| text.parse::<usize>().ok().filter(|&i| i < self.n_states()))
+        self.state_by_label(text).or_else(|| {
+            text.parse::<usize>()
+                .ok()
+                .filter(|&i| i < self.n_states())
+        })
     }
 
     /// Post-k timeline `g̃_k(τ*)` of `policy` at `state`, at each `tau_star`.
     ///
     /// # Errors
     /// `k` beyond what the library answers.
-    pub fn post_timeline(
-        &self,
-        state: usize,
-        policy: usize,
-        k: u32,
-        tau_star: &[f64],
-    ) -> Result<Vec<f64>, InputError> {
+    pub fn post_timeline(&self, state: usize, policy: usize, k: u32, tau_star: &[f64]) -> Result<Vec<f64>, InputError> {
         let _ = (state, policy, k);
         Ok(vec![0.0; tau_star.len()])
     }

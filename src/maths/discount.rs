@@ -79,3 +79,4 @@ pub enum Discount {
         terms: Vec<(f64, Discount)>,
     },
 }
+

@@ -11,11 +11,7 @@ pub fn default_gammas(m: usize, horizon: usize) -> Vec<f64> {
     let hi = 4.0f64.ln();
     let mut g: Vec<f64> = (0..m)
         .map(|j| {
-            let t = if m == 1 {
-                0.0
-            } else {
-                j as f64 / (m - 1) as f64
-            };
+            let t = if m == 1 { 0.0 } else { j as f64 / (m - 1) as f64 };
             (-(hi + (lo - hi) * t).exp()).exp()
         })
         .collect();

@@ -83,12 +83,7 @@ impl PolicySpec {
         for item in list.split(',') {
             let item = item.trim();
             let gamma: f64 = item.parse().map_err(|_| {
-                InputError::new(
-                    "--policies",
-                    format!(
-                        "{item:?} is not a number: optimal:γ,… takes discount factors in (0, 1)"
-                    ),
-                )
+                InputError::new("--policies", format!("{item:?} is not a number: optimal:γ,… takes discount factors in (0, 1)"))
             })?;
             if !(gamma > 0.0 && gamma < 1.0) {
                 return Err(InputError::new(
@@ -98,10 +93,7 @@ impl PolicySpec {
             }
             let name = format!("optimal@{item}");
             if out.iter().any(|(n, _)| *n == name) {
-                return Err(InputError::new(
-                    "--policies",
-                    format!("γ = {item} is listed twice"),
-                ));
+                return Err(InputError::new("--policies", format!("γ = {item} is listed twice")));
             }
             out.push((name, gamma));
         }
