@@ -12,7 +12,6 @@
 
 pub mod admin;
 pub mod cache;
-mod compat;
 pub mod decide;
 pub mod episodes;
 pub mod error;
