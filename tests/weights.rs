@@ -1159,12 +1159,13 @@ fn timing() {
         let d = spec(case["discount"].clone());
         let mut line = key.clone();
         for k in [1u32, 30, 1000] {
-            let reps = 20;
-            let start = std::time::Instant::now();
-            for _ in 0..reps {
+            // Best of 30 runs: the least disturbed by other work on the machine.
+            let mut per = f64::INFINITY;
+            for _ in 0..30 {
+                let start = std::time::Instant::now();
                 std::hint::black_box(weights(&d, Order::Post(k), 1024));
+                per = per.min(start.elapsed().as_secs_f64());
             }
-            let per = start.elapsed().as_secs_f64() / f64::from(reps);
             line.push_str(&format!("  k={k}: {:.3} ms", per * 1e3));
         }
         println!("{line}");

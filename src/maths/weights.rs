@@ -380,25 +380,55 @@ enum Shape {
 }
 
 /// Gauss–Legendre points per panel.
-const GL_POINTS: usize = 10;
+const GL_POINTS: usize = 16;
 /// Panel width in local standard deviations `1/√(−L'')`.
-const PANEL_SDS: f64 = 2.0;
+const PANEL_SDS: f64 = 5.0;
 /// Widest panel in v.
 const PANEL_MAX: f64 = 4.0;
-/// Panels are laid until the log-integrand is this far below its peak
-/// (e^{−40} ≈ 4e-18).
-const LOG_CUTOFF: f64 = 40.0;
-/// Guard on the number of panels on each side of the mode.
-const MAX_PANELS: usize = 4000;
+/// Nodes and panels are laid until the log-integrand is this far below its
+/// peak (e^{−38} ≈ 3e-17; the tail beyond, log-concave, is smaller still).
+const LOG_CUTOFF: f64 = 38.0;
+/// Guard on the number of panels or nodes on each side of the mode.
+const MAX_STEPS: usize = 100_000;
+
+/// Trapezoid step, in standard deviations `1/√(−L''(mode))`, for order k.
+///
+/// The trapezoid rule on ℝ converges geometrically in the width of the strip
+/// around the real axis where the integrand stays analytic and bounded; for
+/// the density of ln U that strip narrows like 1/√k while the standard
+/// deviation does too, except for small k where |Im v| < π/2 caps it, hence
+/// the finer steps there. The steps below are one notch finer than the
+/// coarsest that kept the error under 1e-15 against 20-point Gauss–Legendre
+/// panels half a standard deviation wide (over exponential σ from 1e-3 to
+/// 0.7, hyperbolic rates 0.01 to 1 and powers 0.3 to 2.5, τ from 1 to 10⁴);
+/// the unit test `quadrature_matches_a_fine_reference` holds them to it over
+/// a wider range.
+fn trapezoid_step(k: u32) -> f64 {
+    match k {
+        0..=1 => 0.17,
+        2 => 0.25,
+        3..=4 => 0.3,
+        5..=9 => 0.4,
+        10..=29 => 0.45,
+        30..=99 => 0.55,
+        _ => 0.6,
+    }
+}
 
 /// Nodes and weights of `GL_POINTS`-point Gauss–Legendre quadrature on
 /// [−1, 1], by Newton's method on the Legendre recurrence.
-fn gauss_legendre() -> &'static ([f64; GL_POINTS], [f64; GL_POINTS]) {
-    static RULE: OnceLock<([f64; GL_POINTS], [f64; GL_POINTS])> = OnceLock::new();
-    RULE.get_or_init(|| {
-        let n = GL_POINTS;
-        let mut x = [0.0; GL_POINTS];
-        let mut w = [0.0; GL_POINTS];
+fn gauss_legendre() -> &'static (Vec<f64>, Vec<f64>) {
+    static RULE: OnceLock<(Vec<f64>, Vec<f64>)> = OnceLock::new();
+    RULE.get_or_init(|| gauss_legendre_rule(GL_POINTS))
+}
+
+/// The `n`-point Gauss–Legendre rule on [−1, 1]: nodes (the roots of P_n,
+/// by Newton's method on the three-term recurrence from the first guesses
+/// `cos(π(i + ¾)/(n + ½))`) and weights `2/((1 − x²) P_n'(x)²)`.
+fn gauss_legendre_rule(n: usize) -> (Vec<f64>, Vec<f64>) {
+    {
+        let mut x = vec![0.0; n];
+        let mut w = vec![0.0; n];
         for i in 0..n {
             // Chebyshev-like first guess for the i-th root.
             let mut z = (PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
@@ -423,7 +453,7 @@ fn gauss_legendre() -> &'static ([f64; GL_POINTS], [f64; GL_POINTS]) {
             w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
         }
         (x, w)
-    })
+    }
 }
 
 /// `L(v)` and its first two derivatives for one τ.
@@ -435,10 +465,23 @@ struct LogIntegrand {
 }
 
 impl LogIntegrand {
-    /// `(L, L', L'')` at v.
+    /// `(e^v − 1, e^v)`, each to full relative precision.
+    fn exps(v: f64) -> (f64, f64) {
+        if v < -0.5 {
+            let ev = v.exp();
+            (ev - 1.0, ev)
+        } else {
+            let em = v.exp_m1();
+            (em, em + 1.0)
+        }
+    }
+
+    /// `(L, L', L'')` at v (`L = −∞` where `e^v` underflows).
     fn eval(&self, v: f64) -> (f64, f64, f64) {
-        let em = v.exp_m1();
-        let ev = em + 1.0;
+        let (em, ev) = Self::exps(v);
+        if ev == 0.0 {
+            return (f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        }
         let base = self.ln_c - self.k * (em - v);
         let d1 = -self.k * em;
         let d2 = -self.k * ev;
@@ -449,6 +492,9 @@ impl LogIntegrand {
             }
             Shape::Hyperbolic { rate, power } => {
                 let q = rate * self.tau / ev;
+                if q.is_infinite() {
+                    return (f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+                }
                 let r = q / (1.0 + q);
                 (
                     base - power * q.ln_1p(),
@@ -461,8 +507,10 @@ impl LogIntegrand {
 
     /// `L(v)` alone.
     fn value(&self, v: f64) -> f64 {
-        let em = v.exp_m1();
-        let ev = em + 1.0;
+        let (em, ev) = Self::exps(v);
+        if ev == 0.0 {
+            return f64::NEG_INFINITY;
+        }
         let base = self.ln_c - self.k * (em - v);
         match self.shape {
             Shape::Exponential { sigma } => base - sigma * self.tau / ev,
@@ -489,7 +537,8 @@ fn quadrature_into(shape: Shape, deadline: Option<f64>, k: u32, out: &mut [f64])
     }
     let kf = f64::from(k);
     let ln_c = 0.5 * (kf / (2.0 * PI)).ln() - stirling_error(u64::from(k));
-    let rule = gauss_legendre();
+    let (nodes, gl_weights) = gauss_legendre();
+    let layout = Layout::for_order(k);
     for (i, o) in out.iter_mut().enumerate() {
         let tau = (i + 1) as f64;
         let li = LogIntegrand {
@@ -500,7 +549,7 @@ fn quadrature_into(shape: Shape, deadline: Option<f64>, k: u32, out: &mut [f64])
         };
         // T* = τ e^{−v} ≤ D  ⟺  v ≥ ln(τ/D).
         let lower = deadline.map(|dl| (tau / dl).ln());
-        *o = integrate(&li, lower, rule).max(0.0);
+        *o = integrate(&li, lower, nodes, gl_weights, layout).max(0.0);
     }
 }
 
@@ -533,29 +582,95 @@ fn mode(li: &LogIntegrand, lower: Option<f64>) -> f64 {
     x
 }
 
-/// Panel width at edge `e`, stepping in `direction` (±1): two local standard
-/// deviations, measured at `e` and at the tentative far edge, whichever is
-/// narrower.
-fn panel_width(li: &LogIntegrand, curvature_e: f64, e: f64, direction: f64) -> f64 {
-    let width = |c: f64| {
-        if c > 0.0 && c.is_finite() {
-            (PANEL_SDS / c.sqrt()).min(PANEL_MAX)
-        } else {
-            PANEL_MAX
+/// How the quadrature lays its nodes.
+#[derive(Clone, Copy)]
+struct Layout {
+    /// Panel width in local standard deviations (Gauss–Legendre).
+    sds: f64,
+    /// Trapezoid step in standard deviations at the mode, or `None` for
+    /// Gauss–Legendre panels throughout.
+    trapezoid: Option<f64>,
+    /// Stop where L has fallen this far below its peak.
+    cutoff: f64,
+}
+
+impl Layout {
+    /// The production layout for order k.
+    fn for_order(k: u32) -> Layout {
+        Layout {
+            sds: PANEL_SDS,
+            trapezoid: Some(trapezoid_step(k)),
+            cutoff: LOG_CUTOFF,
         }
-    };
-    let w0 = width(curvature_e);
-    let far = li.eval(e + direction * w0).2;
-    w0.min(width(-far))
+    }
 }
 
 /// `∫_{lower}^{∞} exp(L(v)) dv` (lower = −∞ when `None`).
+///
+/// When the lower limit is immaterial (absent, or where L is already below
+/// the cutoff) and the layout allows it, the trapezoid rule with a step of
+/// `layout.trapezoid` standard deviations, centred on the mode (spectrally
+/// accurate for this smooth, rapidly decaying integrand). Otherwise
+/// composite Gauss–Legendre panels laid outward from the mode, the lower
+/// limit being a panel edge: each panel is `layout.sds` local standard
+/// deviations `1/√(−L'')` wide, measured at its inner edge and at its
+/// tentative outer edge, whichever is narrower, and the outer edge's
+/// evaluation is reused as the next panel's inner edge.
 fn integrate(
     li: &LogIntegrand,
     lower: Option<f64>,
-    rule: &([f64; GL_POINTS], [f64; GL_POINTS]),
+    nodes: &[f64],
+    weights: &[f64],
+    layout: Layout,
 ) -> f64 {
-    let (nodes, weights) = rule;
+    let vm = mode(li, lower);
+    let (peak, _, curv) = li.eval(vm);
+    if peak.is_nan() || peak < -800.0 {
+        return 0.0;
+    }
+    let stop = peak - layout.cutoff;
+    let bound_matters = lower.is_some_and(|lo| li.value(lo) >= stop);
+    if let (Some(step), false) = (layout.trapezoid, bound_matters) {
+        let h = step / (-curv).sqrt();
+        if h.is_finite() && h > 0.0 {
+            return trapezoid(li, vm, h, stop, lower);
+        }
+    }
+    gauss_legendre_panels(li, vm, curv, lower, nodes, weights, layout, stop)
+}
+
+/// `h Σ_j exp(L(v_m + jh))` over the nodes with L ≥ `stop` (and ≥ `lower`).
+fn trapezoid(li: &LogIntegrand, vm: f64, h: f64, stop: f64, lower: Option<f64>) -> f64 {
+    let mut total = li.value(vm).exp();
+    for direction in [1.0, -1.0] {
+        for j in 1..MAX_STEPS {
+            let v = vm + direction * h * j as f64;
+            if lower.is_some_and(|lo| v < lo) {
+                break;
+            }
+            let l = li.value(v);
+            total += l.exp();
+            if !(l >= stop) {
+                break;
+            }
+        }
+    }
+    total * h
+}
+
+/// Composite Gauss–Legendre panels from the mode `vm` outward (see
+/// [`integrate`]).
+#[allow(clippy::too_many_arguments)]
+fn gauss_legendre_panels(
+    li: &LogIntegrand,
+    vm: f64,
+    curv: f64,
+    lower: Option<f64>,
+    nodes: &[f64],
+    weights: &[f64],
+    layout: Layout,
+    stop: f64,
+) -> f64 {
     let panel = |x0: f64, x1: f64| -> f64 {
         let half = 0.5 * (x1 - x0);
         let mid = 0.5 * (x1 + x0);
@@ -565,47 +680,44 @@ fn integrate(
         }
         s * half
     };
-    let vm = mode(li, lower);
-    let (peak, _, curv) = li.eval(vm);
-    if peak.is_nan() || peak < -800.0 {
-        return 0.0;
-    }
-    let stop = peak - LOG_CUTOFF;
+    let width = |c: f64| {
+        if c > 0.0 && c.is_finite() {
+            (layout.sds / c.sqrt()).min(PANEL_MAX)
+        } else {
+            PANEL_MAX
+        }
+    };
     let mut total = 0.0;
+    for direction in [1.0, -1.0] {
+        let mut e = vm;
+        let mut c = -curv;
+        for _ in 0..MAX_STEPS {
+            if direction < 0.0 && lower.is_some_and(|lo| e <= lo) {
+                break;
+            }
+            let mut far = e + direction * width(c);
+            if direction < 0.0 {
+                if let Some(lo) = lower {
+                    far = far.max(lo);
+                }
+            }
+            let mut at_far = li.eval(far);
+            let narrower = width(-at_far.2);
+            if narrower < (far - e).abs() {
+                far = e + direction * narrower;
+                at_far = li.eval(far);
+            }
+            total += if direction > 0.0 {
+                panel(e, far)
+            } else {
+                panel(far, e)
+            };
 
-    // Rightward from the mode.
-    let mut e = vm;
-    let mut c = -curv;
-    for _ in 0..MAX_PANELS {
-        let w = panel_width(li, c, e, 1.0);
-        let next = e + w;
-        total += panel(e, next);
-        let (l, _, d2) = li.eval(next);
-        e = next;
-        c = -d2;
-        if !(l >= stop) {
-            break;
-        }
-    }
-
-    // Leftward from the mode, stopping at the lower limit.
-    let mut e = vm;
-    let mut c = -curv;
-    for _ in 0..MAX_PANELS {
-        if lower.is_some_and(|lo| e <= lo) {
-            break;
-        }
-        let w = panel_width(li, c, e, -1.0);
-        let mut next = e - w;
-        if let Some(lo) = lower {
-            next = next.max(lo);
-        }
-        total += panel(next, e);
-        let (l, _, d2) = li.eval(next);
-        e = next;
-        c = -d2;
-        if !(l >= stop) {
-            break;
+            e = far;
+            c = -at_far.2;
+            if !(at_far.0 >= stop) {
+                break;
+            }
         }
     }
     total
@@ -617,9 +729,10 @@ mod tests {
 
     #[test]
     fn gauss_legendre_rule_is_exact_for_polynomials() {
-        // A 10-point rule integrates x^j exactly on [−1, 1] for j ≤ 19.
+        // An n-point rule integrates x^j exactly on [−1, 1] for j < 2n.
         let (x, w) = gauss_legendre();
-        for j in 0..20 {
+        assert_eq!(x.len(), GL_POINTS);
+        for j in 0..(2 * GL_POINTS as i32) {
             let got: f64 = x.iter().zip(w).map(|(xi, wi)| wi * xi.powi(j)).sum();
             let want = if j % 2 == 0 {
                 2.0 / (j as f64 + 1.0)
@@ -642,9 +755,83 @@ mod tests {
                 shape: Shape::Exponential { sigma: 0.0 },
                 tau: 1.0,
             };
-            let total = integrate(&li, None, gauss_legendre());
+            let (x, w) = gauss_legendre();
+            let total = integrate(&li, None, x, w, Layout::for_order(k));
             assert!((total - 1.0).abs() < 1e-14, "k = {k}: {total}");
         }
+    }
+
+    /// Agreement of the production layouts with the fine reference.
+    const LAYOUT_TOL: f64 = 2e-15;
+
+    #[test]
+    fn quadrature_matches_a_fine_reference() {
+        // Reference: 20-point Gauss–Legendre panels half a (local) standard
+        // deviation wide, cut off 50 below the peak; its own error is at
+        // rounding level (the GL error bound for these widths is < 1e-30).
+        let (rx, rw) = gauss_legendre_rule(20);
+        let reference = Layout {
+            sds: 0.5,
+            trapezoid: None,
+            cutoff: 50.0,
+        };
+        let (x, w) = gauss_legendre();
+        let shapes = [
+            Shape::Exponential { sigma: 20.0 },
+            Shape::Exponential { sigma: 0.69 },
+            Shape::Exponential { sigma: 0.05 },
+            Shape::Exponential { sigma: 1e-4 },
+            Shape::Hyperbolic {
+                rate: 0.2,
+                power: 1.0,
+            },
+            Shape::Hyperbolic {
+                rate: 1.0,
+                power: 2.5,
+            },
+            Shape::Hyperbolic {
+                rate: 0.01,
+                power: 0.3,
+            },
+            Shape::Hyperbolic {
+                rate: 50.0,
+                power: 8.0,
+            },
+            Shape::Hyperbolic {
+                rate: 1e-5,
+                power: 0.05,
+            },
+        ];
+        let mut worst = 0.0_f64;
+        for shape in shapes {
+            for k in [1u32, 2, 3, 4, 5, 9, 10, 29, 30, 99, 100, 300, 1000] {
+                let kf = f64::from(k);
+                let ln_c = 0.5 * (kf / (2.0 * PI)).ln() - stirling_error(u64::from(k));
+                for tau in [1.0, 2.0, 7.0, 25.0, 120.0, 1024.0, 1e5] {
+                    let li = LogIntegrand {
+                        k: kf,
+                        ln_c,
+                        shape,
+                        tau,
+                    };
+                    for lower in [
+                        None,
+                        Some((tau / 3.0f64).ln()),
+                        Some((tau / (1.1 * tau)).ln()),
+                        Some(-3.0),
+                    ] {
+                        let want = integrate(&li, lower, &rx, &rw, reference);
+                        let got = integrate(&li, lower, x, w, Layout::for_order(k));
+                        worst = worst.max((got - want).abs());
+                        assert!(
+                            (got - want).abs() <= LAYOUT_TOL,
+                            "k={k} τ={tau} lower={lower:?}: {got} vs {want}"
+                        );
+                    }
+                }
+            }
+        }
+        println!("largest quadrature difference: {worst:e}");
     }
 
     #[test]
