@@ -929,7 +929,7 @@ fn accepted_forms_and_defaults() {
 fn canonical_json_round_trips() {
     let specs = vec![
         json!({"kind": "exponential", "gamma": 0.95}),
-        json!({"kind": "exponential", "gamma": 0.123456789012345678, "deadline": 7.25}),
+        json!({"kind": "exponential", "gamma": 0.12345678901234568, "deadline": 7.25}),
         json!({"kind": "hyperbolic", "rate": 0.2}),
         json!({"kind": "hyperbolic", "rate": 1e-7, "power": 3.5, "deadline": 0}),
         json!({"kind": "horizon", "steps": 40}),

@@ -539,6 +539,7 @@ fn quadrature_into(shape: Shape, deadline: Option<f64>, k: u32, out: &mut [f64])
     let ln_c = 0.5 * (kf / (2.0 * PI)).ln() - stirling_error(u64::from(k));
     let (nodes, gl_weights) = gauss_legendre();
     let layout = Layout::for_order(k);
+    let mut previous_mode = 0.0;
     for (i, o) in out.iter_mut().enumerate() {
         let tau = (i + 1) as f64;
         let li = LogIntegrand {
@@ -549,18 +550,27 @@ fn quadrature_into(shape: Shape, deadline: Option<f64>, k: u32, out: &mut [f64])
         };
         // T* = τ e^{−v} ≤ D  ⟺  v ≥ ln(τ/D).
         let lower = deadline.map(|dl| (tau / dl).ln());
-        *o = integrate(&li, lower, nodes, gl_weights, layout).max(0.0);
+        let (value, vm) = integrate(&li, lower, previous_mode, nodes, gl_weights, layout);
+        previous_mode = vm;
+        *o = value.max(0.0);
     }
 }
 
-/// The mode of the strictly concave L on `[lower, ∞)`.
-fn mode(li: &LogIntegrand, lower: Option<f64>) -> f64 {
+/// Newton steps below this (in v) end the search for the mode: the
+/// quadrature only needs a point near the peak (its nodes are laid from
+/// there and its step comes from the curvature), not the peak itself.
+const MODE_TOL: f64 = 1e-6;
+
+/// The mode of the strictly concave L on `[lower, ∞)`, by Newton's method
+/// safeguarded with bisection, starting from `guess` (the previous τ's
+/// mode) when it lies inside the bracket.
+fn mode(li: &LogIntegrand, lower: Option<f64>, guess: f64) -> f64 {
     let mut a = lower.map_or(0.0, |l| l.max(0.0));
     let mut b = li.right_bracket();
-    if li.eval(a).1 <= 0.0 || a >= b {
+    if a >= b || li.eval(a).1 <= 0.0 {
         return a;
     }
-    let mut x = a;
+    let mut x = if guess > a && guess < b { guess } else { a };
     for _ in 0..200 {
         let (_, d1, d2) = li.eval(x);
         if d1 > 0.0 {
@@ -574,7 +584,7 @@ fn mode(li: &LogIntegrand, lower: Option<f64>) -> f64 {
         } else {
             0.5 * (a + b)
         };
-        if (next - x).abs() <= 1e-13 * (1.0 + x.abs()) || b - a <= 1e-13 * (1.0 + x.abs()) {
+        if (next - x).abs() <= MODE_TOL || b - a <= MODE_TOL {
             return next;
         }
         x = next;
@@ -605,7 +615,8 @@ impl Layout {
     }
 }
 
-/// `∫_{lower}^{∞} exp(L(v)) dv` (lower = −∞ when `None`).
+/// `∫_{lower}^{∞} exp(L(v)) dv` (lower = −∞ when `None`), and the mode
+/// it found (searched from `guess`).
 ///
 /// When the lower limit is immaterial (absent, or where L is already below
 /// the cutoff) and the layout allows it, the trapezoid rule with a step of
@@ -619,24 +630,28 @@ impl Layout {
 fn integrate(
     li: &LogIntegrand,
     lower: Option<f64>,
+    guess: f64,
     nodes: &[f64],
     weights: &[f64],
     layout: Layout,
-) -> f64 {
-    let vm = mode(li, lower);
+) -> (f64, f64) {
+    let vm = mode(li, lower, guess);
     let (peak, _, curv) = li.eval(vm);
     if peak.is_nan() || peak < -800.0 {
-        return 0.0;
+        return (0.0, vm);
     }
     let stop = peak - layout.cutoff;
     let bound_matters = lower.is_some_and(|lo| li.value(lo) >= stop);
     if let (Some(step), false) = (layout.trapezoid, bound_matters) {
         let h = step / (-curv).sqrt();
         if h.is_finite() && h > 0.0 {
-            return trapezoid(li, vm, h, stop, lower);
+            return (trapezoid(li, vm, h, stop, lower), vm);
         }
     }
-    gauss_legendre_panels(li, vm, curv, lower, nodes, weights, layout, stop)
+    (
+        gauss_legendre_panels(li, vm, curv, lower, nodes, weights, layout, stop),
+        vm,
+    )
 }
 
 /// `h Σ_j exp(L(v_m + jh))` over the nodes with L ≥ `stop` (and ≥ `lower`).
@@ -650,7 +665,7 @@ fn trapezoid(li: &LogIntegrand, vm: f64, h: f64, stop: f64, lower: Option<f64>) 
             }
             let l = li.value(v);
             total += l.exp();
-            if !(l >= stop) {
+            if l.is_nan() || l < stop {
                 break;
             }
         }
@@ -715,7 +730,7 @@ fn gauss_legendre_panels(
 
             e = far;
             c = -at_far.2;
-            if !(at_far.0 >= stop) {
+            if at_far.0.is_nan() || at_far.0 < stop {
                 break;
             }
         }
@@ -756,7 +771,7 @@ mod tests {
                 tau: 1.0,
             };
             let (x, w) = gauss_legendre();
-            let total = integrate(&li, None, x, w, Layout::for_order(k));
+            let total = integrate(&li, None, 0.0, x, w, Layout::for_order(k)).0;
             assert!((total - 1.0).abs() < 1e-14, "k = {k}: {total}");
         }
     }
@@ -820,8 +835,8 @@ mod tests {
                         Some((tau / (1.1 * tau)).ln()),
                         Some(-3.0),
                     ] {
-                        let want = integrate(&li, lower, &rx, &rw, reference);
-                        let got = integrate(&li, lower, x, w, Layout::for_order(k));
+                        let want = integrate(&li, lower, 0.0, &rx, &rw, reference).0;
+                        let got = integrate(&li, lower, 0.0, x, w, Layout::for_order(k)).0;
                         worst = worst.max((got - want).abs());
                         assert!(
                             (got - want).abs() <= LAYOUT_TOL,
