@@ -507,6 +507,36 @@ fn fast_weights_agree_with_the_slow_oracle() {
     println!("largest difference from the oracle: {worst:e}");
 }
 
+#[test]
+fn steep_narrow_pieces_keep_their_accuracy() {
+    // f rises from 0 to 1 over (10⁴, 10⁴ + 10⁻³]: β·lo = 10¹⁰, where the
+    // closed form would cancel. Independent check: F = P[T* > hi] +
+    // E[(T* − lo)/Δ; lo < T* ≤ hi], and the second term is mass/2 up to
+    // O(Δ·slope) relative (slope of ln Φ ≤ (k+1)/lo + kτ/lo² ≈ 0.2 here),
+    // i.e. within 1e-4·mass; P[T* > b] comes from open windows.
+    let lo = 1e4;
+    let hi = lo + 1e-3;
+    let d = spec(json!({"kind": "piecewise", "points": [[lo, 0], [hi, 1]]}));
+    let above_lo = spec(json!({"kind": "window", "from": lo}));
+    let above_hi = spec(json!({"kind": "window", "from": hi}));
+    for k in [1u32, 2, 30, 1000] {
+        let h = 12_000;
+        let w = weights(&d, Order::Post(k), h);
+        let s_lo = weights(&above_lo, Order::Post(k), h);
+        let s_hi = weights(&above_hi, Order::Post(k), h);
+        for tau in [1usize, 100, 5_000, 9_990, 10_000, 10_010, 12_000] {
+            let mass = s_lo[tau - 1] - s_hi[tau - 1];
+            let want = s_hi[tau - 1] + 0.5 * mass;
+            let err = (w[tau - 1] - want).abs();
+            assert!(
+                err <= 1e-4 * mass + 1e-13,
+                "k={k} τ={tau}: {} vs {want}",
+                w[tau - 1]
+            );
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------
 // Shifting, natural ends.
 
@@ -1151,13 +1181,27 @@ fn long_horizons_stay_finite() {
 fn timing() {
     let data = load_vectors();
     let mut seen = std::collections::BTreeSet::new();
-    for case in data["cases"].as_array().expect("cases") {
-        let key = case["discount"].to_string();
-        if !seen.insert(key.clone()) {
-            continue;
-        }
-        let d = spec(case["discount"].clone());
-        let mut line = key.clone();
+    let mut specs: Vec<Value> = data["cases"]
+        .as_array()
+        .expect("cases")
+        .iter()
+        .map(|c| c["discount"].clone())
+        .filter(|d| seen.insert(d.to_string()))
+        .collect();
+    let many: Vec<Value> = (0..256)
+        .map(|i| json!([f64::from(i) * 4.0, (f64::from(i) * 0.3).sin().abs()]))
+        .collect();
+    specs.push(json!({"kind": "piecewise", "points": many}));
+    specs.push(json!({"kind": "hyperbolic", "rate": 0.2, "deadline": 300}));
+    specs.push(json!({"kind": "exponential", "gamma": 0.99, "deadline": 300}));
+    for v in specs {
+        let d = spec(v.clone());
+        let key = v.to_string();
+        let mut line = if key.len() > 60 {
+            format!("{}…", &key[..60])
+        } else {
+            key
+        };
         for k in [1u32, 30, 1000] {
             // Best of 30 runs: the least disturbed by other work on the machine.
             let mut per = f64::INFINITY;

@@ -15,7 +15,11 @@
 //!   k) < τ/b]` for k ≥ 2, and for k = 1 (where `E[U⁻¹]` diverges)
 //!   `M(lo) − M(hi) = τ (E₁(τ/hi) − E₁(τ/lo))`. The first value is held on
 //!   `(0, x₀]`, the last on `(x_last, ∞)`; parts at τ* < 0 (after shifting)
-//!   are dropped and everything is cut at the deadline.
+//!   are dropped and everything is cut at the deadline. Tail probabilities
+//!   are shared between neighbouring pieces, set to 0 or 1 where a Chernoff
+//!   bound puts them within e^{−42} of it, and a steep, narrow piece (where
+//!   the closed form would cancel) is integrated directly against
+//!   `Φ_k(τ, ·)`, the density of T*, by Gauss–Legendre.
 //! - exponential and hyperbolic: quadrature in `v = ln u` of
 //!   `exp(L(v))`, `L(v) = ln p_V(v) + ln f(τe^{−v})`, where
 //!   `p_V(v) = √(k/2π)·e^{−δ(k)}·e^{−k(e^v − 1 − v)}` is the density of
@@ -30,7 +34,7 @@
 //! - `k = "exact"` (U ≡ 1): `F(τ) = f(τ)·[τ ≤ D]`.
 
 use super::discount::{Discount, Order};
-use super::special::{exp_integral_e1, poisson_cdf_pair, stirling_error};
+use super::special::{exp_integral_e1, ln_poisson_pmf, poisson_cdf_pair, stirling_error};
 use std::f64::consts::PI;
 use std::sync::OnceLock;
 
@@ -262,32 +266,41 @@ fn window_into(a: f64, b: f64, k: u32, out: &mut [f64]) {
     }
 }
 
-/// One linear piece `f = α + β τ*` on `(nodes[lo], nodes[hi]]`.
+/// One linear piece `f = f_lo + β (τ* − lo)` on `(nodes[lo], nodes[hi]]`.
 struct Piece {
     lo: usize,
     hi: usize,
-    alpha: f64,
+    f_lo: f64,
     beta: f64,
 }
 
+/// A sloped piece is integrated directly, `∫ f(τ*) Φ_k(τ, τ*) dτ*` by
+/// Gauss–Legendre, when the closed form would lose digits to cancellation
+/// and the piece is narrow enough for the rule. The closed form's rounding
+/// error is about `2e-16·|β|·(τ·k/(k−1) + hi)` (differences of tail
+/// probabilities of absolute accuracy ~1e-16, scaled by the first moment);
+/// the direct route is taken when that factor `|β|·(τ·k/(k−1) + hi)`
+/// exceeds `CANCELLATION_RISK`...
+const CANCELLATION_RISK: f64 = 1e3;
+/// ...and the piece's width times the largest log-slope of `Φ_k(τ, ·)` on
+/// it, `(k + 1)/lo + kτ/lo²`, is at most this (the integrand is then a line
+/// times a function that changes by at most e^4: the 16-point rule is exact
+/// to rounding).
+const NARROW_PIECE: f64 = 4.0;
+
 /// Piecewise weights: the pieces of contract §3 cut to `(0, end]`, each
-/// integrated in closed form (see the module notes).
+/// integrated in closed form (see the module notes), narrow ones directly.
 fn piecewise_into(points: &[(f64, f64)], end: f64, k: u32, out: &mut [f64]) {
     out.fill(0.0);
     let (Some(&(x0, f0)), Some(&(xl, fl))) = (points.first(), points.last()) else {
         return;
     };
-    // (lo, hi, α, β) in τ*, before cutting.
+    // (lo, hi, f(lo), β) in τ*, before cutting; f = f(lo) + β(τ* − lo).
     let mut raw: Vec<(f64, f64, f64, f64)> = Vec::with_capacity(points.len() + 1);
     raw.push((f64::NEG_INFINITY, x0, f0, 0.0));
     for w in points.windows(2) {
         let ((xa, fa), (xb, fb)) = (w[0], w[1]);
-        let beta = (fb - fa) / (xb - xa);
-        if beta == 0.0 {
-            raw.push((xa, xb, fa, 0.0));
-        } else {
-            raw.push((xa, xb, fa - beta * xa, beta));
-        }
+        raw.push((xa, xb, fa, (fb - fa) / (xb - xa)));
     }
     raw.push((xl, f64::INFINITY, fl, 0.0));
 
@@ -299,18 +312,28 @@ fn piecewise_into(points: &[(f64, f64)], end: f64, k: u32, out: &mut [f64]) {
         }
         nodes.len() - 1
     };
-    for (lo, hi, alpha, beta) in raw {
-        let lo = lo.max(0.0);
-        let hi = hi.min(end);
-        if hi.is_nan() || hi <= lo || (alpha == 0.0 && beta == 0.0) {
+    for (lo, hi, f_at, beta) in raw {
+        let cut_lo = lo.max(0.0);
+        let cut_hi = hi.min(end);
+        if cut_hi.is_nan() || cut_hi <= cut_lo {
             continue;
         }
-        let lo_i = node_index(lo, &mut nodes);
-        let hi_i = node_index(hi, &mut nodes);
+        // The value at the cut lower end (the line moved along if τ* < 0
+        // was cut away).
+        let f_lo = if beta == 0.0 {
+            f_at
+        } else {
+            f_at + beta * (cut_lo - lo)
+        };
+        if f_lo == 0.0 && beta == 0.0 {
+            continue;
+        }
+        let lo_i = node_index(cut_lo, &mut nodes);
+        let hi_i = node_index(cut_hi, &mut nodes);
         pieces.push(Piece {
             lo: lo_i,
             hi: hi_i,
-            alpha,
+            f_lo,
             beta,
         });
     }
@@ -319,55 +342,153 @@ fn piecewise_into(points: &[(f64, f64)], end: f64, k: u32, out: &mut [f64]) {
     }
     let need_moment = pieces.iter().any(|p| p.beta != 0.0);
     let kf = f64::from(k);
+    let (gl_x, gl_w) = gauss_legendre();
+    // Per node b: P[T* ≤ b], P[T* > b], and for the first moment either
+    // the (k − 2) Poisson pair at kτ/b (k ≥ 2) or E₁(τ/b) (k = 1).
     let mut below = vec![0.0; nodes.len()];
     let mut above = vec![0.0; nodes.len()];
-    let mut moment = vec![0.0; nodes.len()];
+    let mut m_below = vec![0.0; nodes.len()];
+    let mut m_above = vec![0.0; nodes.len()];
+    let (x_lo, x_hi) = saturation_bounds(k);
     for (i, o) in out.iter_mut().enumerate() {
         let tau = (i + 1) as f64;
+        // Nodes with kτ/b above x_hi (b small) have T* > b almost surely,
+        // those with kτ/b below x_lo (b large) T* ≤ b; only those between
+        // need the Poisson sums.
+        let b_first = kf * tau / x_hi;
+        let b_last = if x_lo > 0.0 {
+            kf * tau / x_lo
+        } else {
+            f64::INFINITY
+        };
         for (j, &b) in nodes.iter().enumerate() {
+            if b < b_first || b > b_last {
+                let saturated = if b < b_first { (0.0, 1.0) } else { (1.0, 0.0) };
+                (below[j], above[j]) = saturated;
+                if need_moment {
+                    (m_below[j], m_above[j]) = if k == 1 {
+                        // E₁(τ/b) < e^{−42} when τ/b > 42 (b < b_first).
+                        moment_pair(k, tau, if b < b_first { 0.0 } else { b }, 0.0, 0.0)
+                    } else {
+                        saturated
+                    };
+                }
+                continue;
+            }
             let (p, q) = tail_pair(k, tau, b);
             below[j] = p;
             above[j] = q;
             if need_moment {
-                moment[j] = tail_moment(k, kf, tau, b);
+                let (mp, mq) = moment_pair(k, tau, b, p, q);
+                m_below[j] = mp;
+                m_above[j] = mq;
             }
         }
         let mut total = 0.0;
         for p in &pieces {
+            let (lo, hi) = (nodes[p.lo], nodes[p.hi]);
+            let moment_scale = if k == 1 { tau } else { tau * kf / (kf - 1.0) };
+            if p.beta.abs() * (moment_scale + hi) > CANCELLATION_RISK && lo > 0.0 && hi.is_finite()
+            {
+                let slope = (kf + 1.0) / lo + kf * tau / (lo * lo);
+                if (hi - lo) * slope <= NARROW_PIECE {
+                    let half = 0.5 * (hi - lo);
+                    let mid = 0.5 * (hi + lo);
+                    let mut s = 0.0;
+                    for (t, w) in gl_x.iter().zip(gl_w) {
+                        let x = mid + half * t;
+                        s += w * (p.f_lo + p.beta * (x - lo)) * impulse_response(k, tau, x);
+                    }
+                    total += s * half;
+                    continue;
+                }
+            }
             // P[lo < T* ≤ hi], from whichever tail pair is smaller.
             let mass = if below[p.hi] <= 0.5 {
                 below[p.hi] - below[p.lo]
             } else {
                 above[p.lo] - above[p.hi]
             };
-            total += p.alpha * mass;
+            total += p.f_lo * mass;
             if p.beta != 0.0 {
-                total += p.beta * (moment[p.lo] - moment[p.hi]);
+                // E[T*; lo < T* ≤ hi] − lo·P[lo < T* ≤ hi].
+                let first = if k == 1 {
+                    tau * (m_below[p.hi] - m_below[p.lo])
+                } else {
+                    let c = tau * kf / (kf - 1.0);
+                    if m_below[p.hi] <= 0.5 {
+                        c * (m_below[p.hi] - m_below[p.lo])
+                    } else {
+                        c * (m_above[p.lo] - m_above[p.hi])
+                    }
+                };
+                total += p.beta * (first - lo * mass);
             }
         }
         *o = total.max(0.0);
     }
 }
 
-/// `M(b) = E[T*; T* > b]` for k ≥ 2, `= τ·k/(k−1)·P[Gamma(k−1, 1) < kτ/b]
-/// = τ·k/(k−1)·P[Poisson(kτ/b) ≥ k − 1]`; for k = 1 the finite part
-/// `−τ·E₁(τ/b)` (only differences are used, and only over finite pieces).
-/// `b = ∞` gives 0 for k ≥ 2 and is never used for k = 1.
-fn tail_moment(k: u32, kf: f64, tau: f64, b: f64) -> f64 {
+/// Log-size of a negligible tail: e^{−42} ≈ 6e-19.
+const NEGLIGIBLE_LOG: f64 = 42.0;
+
+/// `(x_lo, x_hi)` for `N ~ Poisson(x)`, n = k − 1: for x ≥ x_hi,
+/// `P[N ≤ n] ≤ e^{−42}`; for x ≤ x_lo, `P[N ≥ n] ≤ e^{−42}` (so both
+/// `P[N > n]` and `P[N = n]` are negligible). By the Chernoff bounds
+/// `P[N ≤ a] ≤ e^{−bd0(a, x)}` (x > a) and `P[N ≥ a] ≤ e^{−bd0(a, x)}`
+/// (x < a), solved for `bd0(n, x) = 42` by bisection. x_lo = 0 when there is
+/// no such x (n = 0).
+fn saturation_bounds(k: u32) -> (f64, f64) {
+    let n = f64::from(k) - 1.0;
+    let solve = |mut inside: f64, mut outside: f64| {
+        for _ in 0..200 {
+            let mid = 0.5 * (inside + outside);
+            if super::special::bd0(n, mid) >= NEGLIGIBLE_LOG {
+                outside = mid;
+            } else {
+                inside = mid;
+            }
+        }
+        outside
+    };
+    // Above n: bd0 grows without bound; n + 42 + 20√(n + 1) is past it.
+    let x_hi = solve(
+        n.max(1e-300),
+        n + NEGLIGIBLE_LOG + 20.0 * (n + 1.0).sqrt() + 1.0,
+    );
+    let x_lo = if n == 0.0 || super::special::bd0(n, 0.0) < NEGLIGIBLE_LOG {
+        0.0
+    } else {
+        solve(n, 0.0)
+    };
+    (x_lo, x_hi)
+}
+
+/// For the first moment of `T*` over pieces ending at node b:
+/// k ≥ 2: `(P[G ≥ τ/b], P[G < τ/b])` with `G ~ Gamma(k − 1, rate k)`, i.e.
+/// the (k − 2) Poisson pair at x = kτ/b, so that
+/// `E[T*; T* > b] = τ·k/(k−1)·P[G < τ/b]`. It is obtained from the (k − 1)
+/// pair `(below, above)` at the same x by
+/// `P[N ≤ k − 2] = P[N ≤ k − 1] − P[N = k − 1]` (absolute accuracy is what
+/// the differences need). b ≤ 0 gives `(0, 1)`, b = ∞ gives `(1, 0)`.
+/// k = 1: `(E₁(τ/b), 0)`, with `E[T*; lo < T* ≤ hi] = τ (E₁(τ/hi) −
+/// E₁(τ/lo))`; b ≤ 0 gives E₁(∞) = 0 and b = ∞ (never the end of a sloped
+/// piece) gives +∞.
+fn moment_pair(k: u32, tau: f64, b: f64, below: f64, above: f64) -> (f64, f64) {
     if k == 1 {
-        if b.is_infinite() {
-            return 0.0;
-        }
         if b <= 0.0 {
-            return 0.0; // E₁(∞) = 0
+            return (0.0, 0.0);
         }
-        return -tau * exp_integral_e1(tau / b);
+        return (exp_integral_e1(tau / b), 0.0);
     }
     if b <= 0.0 {
-        return tau * kf / (kf - 1.0);
+        return (0.0, 1.0);
     }
-    let (_, upper) = poisson_cdf_pair(u64::from(k) - 2, kf * tau / b);
-    tau * kf / (kf - 1.0) * upper
+    if b.is_infinite() {
+        return (1.0, 0.0);
+    }
+    let pmf = ln_poisson_pmf(u64::from(k) - 1, f64::from(k) * tau / b).exp();
+    ((below - pmf).max(0.0), (above + pmf).min(1.0))
 }
 
 /// The smooth discount shapes integrated by quadrature.
