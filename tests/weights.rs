@@ -1172,6 +1172,40 @@ fn long_horizons_stay_finite() {
     }
 }
 
+#[test]
+fn extreme_valid_numbers_stay_finite() {
+    let specs = [
+        json!({"kind": "exponential", "gamma": 5e-324}),
+        json!({"kind": "exponential", "gamma": 0.9999999999999999, "deadline": 1e300}),
+        json!({"kind": "hyperbolic", "rate": 1e300, "power": 1e300}),
+        json!({"kind": "hyperbolic", "rate": 1e-300, "power": 1e-300, "deadline": 1e-300}),
+        json!({"kind": "horizon", "steps": 1e300}),
+        json!({"kind": "window", "from": 1e-300, "to": 1e300}),
+        json!({"kind": "window", "from": 1e300}),
+        json!({"kind": "piecewise", "points": [[0, 1e300], [1e-300, 0], [1e300, 1e300]]}),
+        json!({"kind": "mixture", "terms": [{"weight": 1e300, "discount": {"kind": "horizon", "steps": 5}}]}),
+    ];
+    for v in specs {
+        let d = spec(v.clone());
+        let top = max_f(&d);
+        for k in [
+            Order::Post(1),
+            Order::Post(2),
+            Order::Post(30),
+            Order::Post(1000),
+            Order::Exact,
+        ] {
+            for (tau, w) in weights(&d, k, 300).iter().enumerate() {
+                assert!(
+                    w.is_finite() && *w >= 0.0 && *w <= top * (1.0 + 1e-12),
+                    "{v} k={k} τ={}: {w}",
+                    tau + 1
+                );
+            }
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------
 
 /// Timings of one weight vector, H = 1024 (run with

@@ -300,7 +300,14 @@ fn piecewise_into(points: &[(f64, f64)], end: f64, k: u32, out: &mut [f64]) {
     raw.push((f64::NEG_INFINITY, x0, f0, 0.0));
     for w in points.windows(2) {
         let ((xa, fa), (xb, fb)) = (w[0], w[1]);
-        raw.push((xa, xb, fa, (fb - fa) / (xb - xa)));
+        let beta = (fb - fa) / (xb - xa);
+        if beta.is_finite() {
+            raw.push((xa, xb, fa, beta));
+        } else {
+            // A jump across a gap too small for f64 slopes: its mean value
+            // is exact to within max f times the (vanishing) mass there.
+            raw.push((xa, xb, 0.5 * fa + 0.5 * fb, 0.0));
+        }
     }
     raw.push((xl, f64::INFINITY, fl, 0.0));
 
