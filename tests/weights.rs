@@ -507,6 +507,36 @@ fn fast_weights_agree_with_the_slow_oracle() {
     println!("largest difference from the oracle: {worst:e}");
 }
 
+#[test]
+fn steep_narrow_pieces_keep_their_accuracy() {
+    // f rises from 0 to 1 over (10⁴, 10⁴ + 10⁻³]: β·lo = 10¹⁰, where the
+    // closed form would cancel. Independent check: F = P[T* > hi] +
+    // E[(T* − lo)/Δ; lo < T* ≤ hi], and the second term is mass/2 up to
+    // O(Δ·slope) relative (slope of ln Φ ≤ (k+1)/lo + kτ/lo² ≈ 0.2 here),
+    // i.e. within 1e-4·mass; P[T* > b] comes from open windows.
+    let lo = 1e4;
+    let hi = lo + 1e-3;
+    let d = spec(json!({"kind": "piecewise", "points": [[lo, 0], [hi, 1]]}));
+    let above_lo = spec(json!({"kind": "window", "from": lo}));
+    let above_hi = spec(json!({"kind": "window", "from": hi}));
+    for k in [1u32, 2, 30, 1000] {
+        let h = 12_000;
+        let w = weights(&d, Order::Post(k), h);
+        let s_lo = weights(&above_lo, Order::Post(k), h);
+        let s_hi = weights(&above_hi, Order::Post(k), h);
+        for tau in [1usize, 100, 5_000, 9_990, 10_000, 10_010, 12_000] {
+            let mass = s_lo[tau - 1] - s_hi[tau - 1];
+            let want = s_hi[tau - 1] + 0.5 * mass;
+            let err = (w[tau - 1] - want).abs();
+            assert!(
+                err <= 1e-4 * mass + 1e-13,
+                "k={k} τ={tau}: {} vs {want}",
+                w[tau - 1]
+            );
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------
 // Shifting, natural ends.
 
@@ -929,7 +959,7 @@ fn accepted_forms_and_defaults() {
 fn canonical_json_round_trips() {
     let specs = vec![
         json!({"kind": "exponential", "gamma": 0.95}),
-        json!({"kind": "exponential", "gamma": 0.123456789012345678, "deadline": 7.25}),
+        json!({"kind": "exponential", "gamma": 0.12345678901234568, "deadline": 7.25}),
         json!({"kind": "hyperbolic", "rate": 0.2}),
         json!({"kind": "hyperbolic", "rate": 1e-7, "power": 3.5, "deadline": 0}),
         json!({"kind": "horizon", "steps": 40}),
@@ -1142,6 +1172,40 @@ fn long_horizons_stay_finite() {
     }
 }
 
+#[test]
+fn extreme_valid_numbers_stay_finite() {
+    let specs = [
+        json!({"kind": "exponential", "gamma": 5e-324}),
+        json!({"kind": "exponential", "gamma": 0.9999999999999999, "deadline": 1e300}),
+        json!({"kind": "hyperbolic", "rate": 1e300, "power": 1e300}),
+        json!({"kind": "hyperbolic", "rate": 1e-300, "power": 1e-300, "deadline": 1e-300}),
+        json!({"kind": "horizon", "steps": 1e300}),
+        json!({"kind": "window", "from": 1e-300, "to": 1e300}),
+        json!({"kind": "window", "from": 1e300}),
+        json!({"kind": "piecewise", "points": [[0, 1e300], [1e-300, 0], [1e300, 1e300]]}),
+        json!({"kind": "mixture", "terms": [{"weight": 1e300, "discount": {"kind": "horizon", "steps": 5}}]}),
+    ];
+    for v in specs {
+        let d = spec(v.clone());
+        let top = max_f(&d);
+        for k in [
+            Order::Post(1),
+            Order::Post(2),
+            Order::Post(30),
+            Order::Post(1000),
+            Order::Exact,
+        ] {
+            for (tau, w) in weights(&d, k, 300).iter().enumerate() {
+                assert!(
+                    w.is_finite() && *w >= 0.0 && *w <= top * (1.0 + 1e-12),
+                    "{v} k={k} τ={}: {w}",
+                    tau + 1
+                );
+            }
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------
 
 /// Timings of one weight vector, H = 1024 (run with
@@ -1151,20 +1215,35 @@ fn long_horizons_stay_finite() {
 fn timing() {
     let data = load_vectors();
     let mut seen = std::collections::BTreeSet::new();
-    for case in data["cases"].as_array().expect("cases") {
-        let key = case["discount"].to_string();
-        if !seen.insert(key.clone()) {
-            continue;
-        }
-        let d = spec(case["discount"].clone());
-        let mut line = key.clone();
+    let mut specs: Vec<Value> = data["cases"]
+        .as_array()
+        .expect("cases")
+        .iter()
+        .map(|c| c["discount"].clone())
+        .filter(|d| seen.insert(d.to_string()))
+        .collect();
+    let many: Vec<Value> = (0..256)
+        .map(|i| json!([f64::from(i) * 4.0, (f64::from(i) * 0.3).sin().abs()]))
+        .collect();
+    specs.push(json!({"kind": "piecewise", "points": many}));
+    specs.push(json!({"kind": "hyperbolic", "rate": 0.2, "deadline": 300}));
+    specs.push(json!({"kind": "exponential", "gamma": 0.99, "deadline": 300}));
+    for v in specs {
+        let d = spec(v.clone());
+        let key = v.to_string();
+        let mut line = if key.len() > 60 {
+            format!("{}…", &key[..60])
+        } else {
+            key
+        };
         for k in [1u32, 30, 1000] {
-            let reps = 20;
-            let start = std::time::Instant::now();
-            for _ in 0..reps {
+            // Best of 30 runs: the least disturbed by other work on the machine.
+            let mut per = f64::INFINITY;
+            for _ in 0..30 {
+                let start = std::time::Instant::now();
                 std::hint::black_box(weights(&d, Order::Post(k), 1024));
+                per = per.min(start.elapsed().as_secs_f64());
             }
-            let per = start.elapsed().as_secs_f64() / f64::from(reps);
             line.push_str(&format!("  k={k}: {:.3} ms", per * 1e3));
         }
         println!("{line}");

@@ -15,7 +15,11 @@
 //!   k) < τ/b]` for k ≥ 2, and for k = 1 (where `E[U⁻¹]` diverges)
 //!   `M(lo) − M(hi) = τ (E₁(τ/hi) − E₁(τ/lo))`. The first value is held on
 //!   `(0, x₀]`, the last on `(x_last, ∞)`; parts at τ* < 0 (after shifting)
-//!   are dropped and everything is cut at the deadline.
+//!   are dropped and everything is cut at the deadline. Tail probabilities
+//!   are shared between neighbouring pieces, set to 0 or 1 where a Chernoff
+//!   bound puts them within e^{−42} of it, and a steep, narrow piece (where
+//!   the closed form would cancel) is integrated directly against
+//!   `Φ_k(τ, ·)`, the density of T*, by Gauss–Legendre.
 //! - exponential and hyperbolic: quadrature in `v = ln u` of
 //!   `exp(L(v))`, `L(v) = ln p_V(v) + ln f(τe^{−v})`, where
 //!   `p_V(v) = √(k/2π)·e^{−δ(k)}·e^{−k(e^v − 1 − v)}` is the density of
@@ -30,7 +34,7 @@
 //! - `k = "exact"` (U ≡ 1): `F(τ) = f(τ)·[τ ≤ D]`.
 
 use super::discount::{Discount, Order};
-use super::special::{exp_integral_e1, poisson_cdf_pair, stirling_error};
+use super::special::{exp_integral_e1, ln_poisson_pmf, poisson_cdf_pair, stirling_error};
 use std::f64::consts::PI;
 use std::sync::OnceLock;
 
@@ -262,31 +266,47 @@ fn window_into(a: f64, b: f64, k: u32, out: &mut [f64]) {
     }
 }
 
-/// One linear piece `f = α + β τ*` on `(nodes[lo], nodes[hi]]`.
+/// One linear piece `f = f_lo + β (τ* − lo)` on `(nodes[lo], nodes[hi]]`.
 struct Piece {
     lo: usize,
     hi: usize,
-    alpha: f64,
+    f_lo: f64,
     beta: f64,
 }
 
+/// A sloped piece is integrated directly, `∫ f(τ*) Φ_k(τ, τ*) dτ*` by
+/// Gauss–Legendre, when the closed form would lose digits to cancellation
+/// and the piece is narrow enough for the rule. The closed form's rounding
+/// error is about `2e-16·|β|·(τ·k/(k−1) + hi)` (differences of tail
+/// probabilities of absolute accuracy ~1e-16, scaled by the first moment);
+/// the direct route is taken when that factor `|β|·(τ·k/(k−1) + hi)`
+/// exceeds `CANCELLATION_RISK`...
+const CANCELLATION_RISK: f64 = 1e3;
+/// ...and the piece's width times the largest log-slope of `Φ_k(τ, ·)` on
+/// it, `(k + 1)/lo + kτ/lo²`, is at most this (the integrand is then a line
+/// times a function that changes by at most e^4: the 16-point rule is exact
+/// to rounding).
+const NARROW_PIECE: f64 = 4.0;
+
 /// Piecewise weights: the pieces of contract §3 cut to `(0, end]`, each
-/// integrated in closed form (see the module notes).
+/// integrated in closed form (see the module notes), narrow ones directly.
 fn piecewise_into(points: &[(f64, f64)], end: f64, k: u32, out: &mut [f64]) {
     out.fill(0.0);
     let (Some(&(x0, f0)), Some(&(xl, fl))) = (points.first(), points.last()) else {
         return;
     };
-    // (lo, hi, α, β) in τ*, before cutting.
+    // (lo, hi, f(lo), β) in τ*, before cutting; f = f(lo) + β(τ* − lo).
     let mut raw: Vec<(f64, f64, f64, f64)> = Vec::with_capacity(points.len() + 1);
     raw.push((f64::NEG_INFINITY, x0, f0, 0.0));
     for w in points.windows(2) {
         let ((xa, fa), (xb, fb)) = (w[0], w[1]);
         let beta = (fb - fa) / (xb - xa);
-        if beta == 0.0 {
-            raw.push((xa, xb, fa, 0.0));
+        if beta.is_finite() {
+            raw.push((xa, xb, fa, beta));
         } else {
-            raw.push((xa, xb, fa - beta * xa, beta));
+            // A jump across a gap too small for f64 slopes: its mean value
+            // is exact to within max f times the (vanishing) mass there.
+            raw.push((xa, xb, 0.5 * fa + 0.5 * fb, 0.0));
         }
     }
     raw.push((xl, f64::INFINITY, fl, 0.0));
@@ -299,18 +319,28 @@ fn piecewise_into(points: &[(f64, f64)], end: f64, k: u32, out: &mut [f64]) {
         }
         nodes.len() - 1
     };
-    for (lo, hi, alpha, beta) in raw {
-        let lo = lo.max(0.0);
-        let hi = hi.min(end);
-        if hi.is_nan() || hi <= lo || (alpha == 0.0 && beta == 0.0) {
+    for (lo, hi, f_at, beta) in raw {
+        let cut_lo = lo.max(0.0);
+        let cut_hi = hi.min(end);
+        if cut_hi.is_nan() || cut_hi <= cut_lo {
             continue;
         }
-        let lo_i = node_index(lo, &mut nodes);
-        let hi_i = node_index(hi, &mut nodes);
+        // The value at the cut lower end (the line moved along if τ* < 0
+        // was cut away).
+        let f_lo = if beta == 0.0 {
+            f_at
+        } else {
+            f_at + beta * (cut_lo - lo)
+        };
+        if f_lo == 0.0 && beta == 0.0 {
+            continue;
+        }
+        let lo_i = node_index(cut_lo, &mut nodes);
+        let hi_i = node_index(cut_hi, &mut nodes);
         pieces.push(Piece {
             lo: lo_i,
             hi: hi_i,
-            alpha,
+            f_lo,
             beta,
         });
     }
@@ -319,55 +349,153 @@ fn piecewise_into(points: &[(f64, f64)], end: f64, k: u32, out: &mut [f64]) {
     }
     let need_moment = pieces.iter().any(|p| p.beta != 0.0);
     let kf = f64::from(k);
+    let (gl_x, gl_w) = gauss_legendre();
+    // Per node b: P[T* ≤ b], P[T* > b], and for the first moment either
+    // the (k − 2) Poisson pair at kτ/b (k ≥ 2) or E₁(τ/b) (k = 1).
     let mut below = vec![0.0; nodes.len()];
     let mut above = vec![0.0; nodes.len()];
-    let mut moment = vec![0.0; nodes.len()];
+    let mut m_below = vec![0.0; nodes.len()];
+    let mut m_above = vec![0.0; nodes.len()];
+    let (x_lo, x_hi) = saturation_bounds(k);
     for (i, o) in out.iter_mut().enumerate() {
         let tau = (i + 1) as f64;
+        // Nodes with kτ/b above x_hi (b small) have T* > b almost surely,
+        // those with kτ/b below x_lo (b large) T* ≤ b; only those between
+        // need the Poisson sums.
+        let b_first = kf * tau / x_hi;
+        let b_last = if x_lo > 0.0 {
+            kf * tau / x_lo
+        } else {
+            f64::INFINITY
+        };
         for (j, &b) in nodes.iter().enumerate() {
+            if b < b_first || b > b_last {
+                let saturated = if b < b_first { (0.0, 1.0) } else { (1.0, 0.0) };
+                (below[j], above[j]) = saturated;
+                if need_moment {
+                    (m_below[j], m_above[j]) = if k == 1 {
+                        // E₁(τ/b) < e^{−42} when τ/b > 42 (b < b_first).
+                        moment_pair(k, tau, if b < b_first { 0.0 } else { b }, 0.0, 0.0)
+                    } else {
+                        saturated
+                    };
+                }
+                continue;
+            }
             let (p, q) = tail_pair(k, tau, b);
             below[j] = p;
             above[j] = q;
             if need_moment {
-                moment[j] = tail_moment(k, kf, tau, b);
+                let (mp, mq) = moment_pair(k, tau, b, p, q);
+                m_below[j] = mp;
+                m_above[j] = mq;
             }
         }
         let mut total = 0.0;
         for p in &pieces {
+            let (lo, hi) = (nodes[p.lo], nodes[p.hi]);
+            let moment_scale = if k == 1 { tau } else { tau * kf / (kf - 1.0) };
+            if p.beta.abs() * (moment_scale + hi) > CANCELLATION_RISK && lo > 0.0 && hi.is_finite()
+            {
+                let slope = (kf + 1.0) / lo + kf * tau / (lo * lo);
+                if (hi - lo) * slope <= NARROW_PIECE {
+                    let half = 0.5 * (hi - lo);
+                    let mid = 0.5 * (hi + lo);
+                    let mut s = 0.0;
+                    for (t, w) in gl_x.iter().zip(gl_w) {
+                        let x = mid + half * t;
+                        s += w * (p.f_lo + p.beta * (x - lo)) * impulse_response(k, tau, x);
+                    }
+                    total += s * half;
+                    continue;
+                }
+            }
             // P[lo < T* ≤ hi], from whichever tail pair is smaller.
             let mass = if below[p.hi] <= 0.5 {
                 below[p.hi] - below[p.lo]
             } else {
                 above[p.lo] - above[p.hi]
             };
-            total += p.alpha * mass;
+            total += p.f_lo * mass;
             if p.beta != 0.0 {
-                total += p.beta * (moment[p.lo] - moment[p.hi]);
+                // E[T*; lo < T* ≤ hi] − lo·P[lo < T* ≤ hi].
+                let first = if k == 1 {
+                    tau * (m_below[p.hi] - m_below[p.lo])
+                } else {
+                    let c = tau * kf / (kf - 1.0);
+                    if m_below[p.hi] <= 0.5 {
+                        c * (m_below[p.hi] - m_below[p.lo])
+                    } else {
+                        c * (m_above[p.lo] - m_above[p.hi])
+                    }
+                };
+                total += p.beta * (first - lo * mass);
             }
         }
         *o = total.max(0.0);
     }
 }
 
-/// `M(b) = E[T*; T* > b]` for k ≥ 2, `= τ·k/(k−1)·P[Gamma(k−1, 1) < kτ/b]
-/// = τ·k/(k−1)·P[Poisson(kτ/b) ≥ k − 1]`; for k = 1 the finite part
-/// `−τ·E₁(τ/b)` (only differences are used, and only over finite pieces).
-/// `b = ∞` gives 0 for k ≥ 2 and is never used for k = 1.
-fn tail_moment(k: u32, kf: f64, tau: f64, b: f64) -> f64 {
+/// Log-size of a negligible tail: e^{−42} ≈ 6e-19.
+const NEGLIGIBLE_LOG: f64 = 42.0;
+
+/// `(x_lo, x_hi)` for `N ~ Poisson(x)`, n = k − 1: for x ≥ x_hi,
+/// `P[N ≤ n] ≤ e^{−42}`; for x ≤ x_lo, `P[N ≥ n] ≤ e^{−42}` (so both
+/// `P[N > n]` and `P[N = n]` are negligible). By the Chernoff bounds
+/// `P[N ≤ a] ≤ e^{−bd0(a, x)}` (x > a) and `P[N ≥ a] ≤ e^{−bd0(a, x)}`
+/// (x < a), solved for `bd0(n, x) = 42` by bisection. x_lo = 0 when there is
+/// no such x (n = 0).
+fn saturation_bounds(k: u32) -> (f64, f64) {
+    let n = f64::from(k) - 1.0;
+    let solve = |mut inside: f64, mut outside: f64| {
+        for _ in 0..200 {
+            let mid = 0.5 * (inside + outside);
+            if super::special::bd0(n, mid) >= NEGLIGIBLE_LOG {
+                outside = mid;
+            } else {
+                inside = mid;
+            }
+        }
+        outside
+    };
+    // Above n: bd0 grows without bound; n + 42 + 20√(n + 1) is past it.
+    let x_hi = solve(
+        n.max(1e-300),
+        n + NEGLIGIBLE_LOG + 20.0 * (n + 1.0).sqrt() + 1.0,
+    );
+    let x_lo = if n == 0.0 || super::special::bd0(n, 0.0) < NEGLIGIBLE_LOG {
+        0.0
+    } else {
+        solve(n, 0.0)
+    };
+    (x_lo, x_hi)
+}
+
+/// For the first moment of `T*` over pieces ending at node b:
+/// k ≥ 2: `(P[G ≥ τ/b], P[G < τ/b])` with `G ~ Gamma(k − 1, rate k)`, i.e.
+/// the (k − 2) Poisson pair at x = kτ/b, so that
+/// `E[T*; T* > b] = τ·k/(k−1)·P[G < τ/b]`. It is obtained from the (k − 1)
+/// pair `(below, above)` at the same x by
+/// `P[N ≤ k − 2] = P[N ≤ k − 1] − P[N = k − 1]` (absolute accuracy is what
+/// the differences need). b ≤ 0 gives `(0, 1)`, b = ∞ gives `(1, 0)`.
+/// k = 1: `(E₁(τ/b), 0)`, with `E[T*; lo < T* ≤ hi] = τ (E₁(τ/hi) −
+/// E₁(τ/lo))`; b ≤ 0 gives E₁(∞) = 0 and b = ∞ (never the end of a sloped
+/// piece) gives +∞.
+fn moment_pair(k: u32, tau: f64, b: f64, below: f64, above: f64) -> (f64, f64) {
     if k == 1 {
-        if b.is_infinite() {
-            return 0.0;
-        }
         if b <= 0.0 {
-            return 0.0; // E₁(∞) = 0
+            return (0.0, 0.0);
         }
-        return -tau * exp_integral_e1(tau / b);
+        return (exp_integral_e1(tau / b), 0.0);
     }
     if b <= 0.0 {
-        return tau * kf / (kf - 1.0);
+        return (0.0, 1.0);
     }
-    let (_, upper) = poisson_cdf_pair(u64::from(k) - 2, kf * tau / b);
-    tau * kf / (kf - 1.0) * upper
+    if b.is_infinite() {
+        return (1.0, 0.0);
+    }
+    let pmf = ln_poisson_pmf(u64::from(k) - 1, f64::from(k) * tau / b).exp();
+    ((below - pmf).max(0.0), (above + pmf).min(1.0))
 }
 
 /// The smooth discount shapes integrated by quadrature.
@@ -380,25 +508,55 @@ enum Shape {
 }
 
 /// Gauss–Legendre points per panel.
-const GL_POINTS: usize = 10;
+const GL_POINTS: usize = 16;
 /// Panel width in local standard deviations `1/√(−L'')`.
-const PANEL_SDS: f64 = 2.0;
+const PANEL_SDS: f64 = 5.0;
 /// Widest panel in v.
 const PANEL_MAX: f64 = 4.0;
-/// Panels are laid until the log-integrand is this far below its peak
-/// (e^{−40} ≈ 4e-18).
-const LOG_CUTOFF: f64 = 40.0;
-/// Guard on the number of panels on each side of the mode.
-const MAX_PANELS: usize = 4000;
+/// Nodes and panels are laid until the log-integrand is this far below its
+/// peak (e^{−38} ≈ 3e-17; the tail beyond, log-concave, is smaller still).
+const LOG_CUTOFF: f64 = 38.0;
+/// Guard on the number of panels or nodes on each side of the mode.
+const MAX_STEPS: usize = 100_000;
+
+/// Trapezoid step, in standard deviations `1/√(−L''(mode))`, for order k.
+///
+/// The trapezoid rule on ℝ converges geometrically in the width of the strip
+/// around the real axis where the integrand stays analytic and bounded; for
+/// the density of ln U that strip narrows like 1/√k while the standard
+/// deviation does too, except for small k where |Im v| < π/2 caps it, hence
+/// the finer steps there. The steps below are one notch finer than the
+/// coarsest that kept the error under 1e-15 against 20-point Gauss–Legendre
+/// panels half a standard deviation wide (over exponential σ from 1e-3 to
+/// 0.7, hyperbolic rates 0.01 to 1 and powers 0.3 to 2.5, τ from 1 to 10⁴);
+/// the unit test `quadrature_matches_a_fine_reference` holds them to it over
+/// a wider range.
+fn trapezoid_step(k: u32) -> f64 {
+    match k {
+        0..=1 => 0.17,
+        2 => 0.25,
+        3..=4 => 0.3,
+        5..=9 => 0.4,
+        10..=29 => 0.45,
+        30..=99 => 0.55,
+        _ => 0.6,
+    }
+}
 
 /// Nodes and weights of `GL_POINTS`-point Gauss–Legendre quadrature on
 /// [−1, 1], by Newton's method on the Legendre recurrence.
-fn gauss_legendre() -> &'static ([f64; GL_POINTS], [f64; GL_POINTS]) {
-    static RULE: OnceLock<([f64; GL_POINTS], [f64; GL_POINTS])> = OnceLock::new();
-    RULE.get_or_init(|| {
-        let n = GL_POINTS;
-        let mut x = [0.0; GL_POINTS];
-        let mut w = [0.0; GL_POINTS];
+fn gauss_legendre() -> &'static (Vec<f64>, Vec<f64>) {
+    static RULE: OnceLock<(Vec<f64>, Vec<f64>)> = OnceLock::new();
+    RULE.get_or_init(|| gauss_legendre_rule(GL_POINTS))
+}
+
+/// The `n`-point Gauss–Legendre rule on [−1, 1]: nodes (the roots of P_n,
+/// by Newton's method on the three-term recurrence from the first guesses
+/// `cos(π(i + ¾)/(n + ½))`) and weights `2/((1 − x²) P_n'(x)²)`.
+fn gauss_legendre_rule(n: usize) -> (Vec<f64>, Vec<f64>) {
+    {
+        let mut x = vec![0.0; n];
+        let mut w = vec![0.0; n];
         for i in 0..n {
             // Chebyshev-like first guess for the i-th root.
             let mut z = (PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
@@ -423,7 +581,7 @@ fn gauss_legendre() -> &'static ([f64; GL_POINTS], [f64; GL_POINTS]) {
             w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
         }
         (x, w)
-    })
+    }
 }
 
 /// `L(v)` and its first two derivatives for one τ.
@@ -435,10 +593,23 @@ struct LogIntegrand {
 }
 
 impl LogIntegrand {
-    /// `(L, L', L'')` at v.
+    /// `(e^v − 1, e^v)`, each to full relative precision.
+    fn exps(v: f64) -> (f64, f64) {
+        if v < -0.5 {
+            let ev = v.exp();
+            (ev - 1.0, ev)
+        } else {
+            let em = v.exp_m1();
+            (em, em + 1.0)
+        }
+    }
+
+    /// `(L, L', L'')` at v (`L = −∞` where `e^v` underflows).
     fn eval(&self, v: f64) -> (f64, f64, f64) {
-        let em = v.exp_m1();
-        let ev = em + 1.0;
+        let (em, ev) = Self::exps(v);
+        if ev == 0.0 {
+            return (f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        }
         let base = self.ln_c - self.k * (em - v);
         let d1 = -self.k * em;
         let d2 = -self.k * ev;
@@ -449,6 +620,9 @@ impl LogIntegrand {
             }
             Shape::Hyperbolic { rate, power } => {
                 let q = rate * self.tau / ev;
+                if q.is_infinite() {
+                    return (f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+                }
                 let r = q / (1.0 + q);
                 (
                     base - power * q.ln_1p(),
@@ -461,8 +635,10 @@ impl LogIntegrand {
 
     /// `L(v)` alone.
     fn value(&self, v: f64) -> f64 {
-        let em = v.exp_m1();
-        let ev = em + 1.0;
+        let (em, ev) = Self::exps(v);
+        if ev == 0.0 {
+            return f64::NEG_INFINITY;
+        }
         let base = self.ln_c - self.k * (em - v);
         match self.shape {
             Shape::Exponential { sigma } => base - sigma * self.tau / ev,
@@ -489,7 +665,9 @@ fn quadrature_into(shape: Shape, deadline: Option<f64>, k: u32, out: &mut [f64])
     }
     let kf = f64::from(k);
     let ln_c = 0.5 * (kf / (2.0 * PI)).ln() - stirling_error(u64::from(k));
-    let rule = gauss_legendre();
+    let (nodes, gl_weights) = gauss_legendre();
+    let layout = Layout::for_order(k);
+    let mut previous_mode = 0.0;
     for (i, o) in out.iter_mut().enumerate() {
         let tau = (i + 1) as f64;
         let li = LogIntegrand {
@@ -500,18 +678,27 @@ fn quadrature_into(shape: Shape, deadline: Option<f64>, k: u32, out: &mut [f64])
         };
         // T* = τ e^{−v} ≤ D  ⟺  v ≥ ln(τ/D).
         let lower = deadline.map(|dl| (tau / dl).ln());
-        *o = integrate(&li, lower, rule).max(0.0);
+        let (value, vm) = integrate(&li, lower, previous_mode, nodes, gl_weights, layout);
+        previous_mode = vm;
+        *o = value.max(0.0);
     }
 }
 
-/// The mode of the strictly concave L on `[lower, ∞)`.
-fn mode(li: &LogIntegrand, lower: Option<f64>) -> f64 {
+/// Newton steps below this (in v) end the search for the mode: the
+/// quadrature only needs a point near the peak (its nodes are laid from
+/// there and its step comes from the curvature), not the peak itself.
+const MODE_TOL: f64 = 1e-6;
+
+/// The mode of the strictly concave L on `[lower, ∞)`, by Newton's method
+/// safeguarded with bisection, starting from `guess` (the previous τ's
+/// mode) when it lies inside the bracket.
+fn mode(li: &LogIntegrand, lower: Option<f64>, guess: f64) -> f64 {
     let mut a = lower.map_or(0.0, |l| l.max(0.0));
     let mut b = li.right_bracket();
-    if li.eval(a).1 <= 0.0 || a >= b {
+    if a >= b || li.eval(a).1 <= 0.0 {
         return a;
     }
-    let mut x = a;
+    let mut x = if guess > a && guess < b { guess } else { a };
     for _ in 0..200 {
         let (_, d1, d2) = li.eval(x);
         if d1 > 0.0 {
@@ -525,7 +712,7 @@ fn mode(li: &LogIntegrand, lower: Option<f64>) -> f64 {
         } else {
             0.5 * (a + b)
         };
-        if (next - x).abs() <= 1e-13 * (1.0 + x.abs()) || b - a <= 1e-13 * (1.0 + x.abs()) {
+        if (next - x).abs() <= MODE_TOL || b - a <= MODE_TOL {
             return next;
         }
         x = next;
@@ -533,29 +720,100 @@ fn mode(li: &LogIntegrand, lower: Option<f64>) -> f64 {
     x
 }
 
-/// Panel width at edge `e`, stepping in `direction` (±1): two local standard
-/// deviations, measured at `e` and at the tentative far edge, whichever is
-/// narrower.
-fn panel_width(li: &LogIntegrand, curvature_e: f64, e: f64, direction: f64) -> f64 {
-    let width = |c: f64| {
-        if c > 0.0 && c.is_finite() {
-            (PANEL_SDS / c.sqrt()).min(PANEL_MAX)
-        } else {
-            PANEL_MAX
-        }
-    };
-    let w0 = width(curvature_e);
-    let far = li.eval(e + direction * w0).2;
-    w0.min(width(-far))
+/// How the quadrature lays its nodes.
+#[derive(Clone, Copy)]
+struct Layout {
+    /// Panel width in local standard deviations (Gauss–Legendre).
+    sds: f64,
+    /// Trapezoid step in standard deviations at the mode, or `None` for
+    /// Gauss–Legendre panels throughout.
+    trapezoid: Option<f64>,
+    /// Stop where L has fallen this far below its peak.
+    cutoff: f64,
 }
 
-/// `∫_{lower}^{∞} exp(L(v)) dv` (lower = −∞ when `None`).
+impl Layout {
+    /// The production layout for order k.
+    fn for_order(k: u32) -> Layout {
+        Layout {
+            sds: PANEL_SDS,
+            trapezoid: Some(trapezoid_step(k)),
+            cutoff: LOG_CUTOFF,
+        }
+    }
+}
+
+/// `∫_{lower}^{∞} exp(L(v)) dv` (lower = −∞ when `None`), and the mode
+/// it found (searched from `guess`).
+///
+/// When the lower limit is immaterial (absent, or where L is already below
+/// the cutoff) and the layout allows it, the trapezoid rule with a step of
+/// `layout.trapezoid` standard deviations, centred on the mode (spectrally
+/// accurate for this smooth, rapidly decaying integrand). Otherwise
+/// composite Gauss–Legendre panels laid outward from the mode, the lower
+/// limit being a panel edge: each panel is `layout.sds` local standard
+/// deviations `1/√(−L'')` wide, measured at its inner edge and at its
+/// tentative outer edge, whichever is narrower, and the outer edge's
+/// evaluation is reused as the next panel's inner edge.
 fn integrate(
     li: &LogIntegrand,
     lower: Option<f64>,
-    rule: &([f64; GL_POINTS], [f64; GL_POINTS]),
+    guess: f64,
+    nodes: &[f64],
+    weights: &[f64],
+    layout: Layout,
+) -> (f64, f64) {
+    let vm = mode(li, lower, guess);
+    let (peak, _, curv) = li.eval(vm);
+    if peak.is_nan() || peak < -800.0 {
+        return (0.0, vm);
+    }
+    let stop = peak - layout.cutoff;
+    let bound_matters = lower.is_some_and(|lo| li.value(lo) >= stop);
+    if let (Some(step), false) = (layout.trapezoid, bound_matters) {
+        let h = step / (-curv).sqrt();
+        if h.is_finite() && h > 0.0 {
+            return (trapezoid(li, vm, h, stop, lower), vm);
+        }
+    }
+    (
+        gauss_legendre_panels(li, vm, curv, lower, nodes, weights, layout, stop),
+        vm,
+    )
+}
+
+/// `h Σ_j exp(L(v_m + jh))` over the nodes with L ≥ `stop` (and ≥ `lower`).
+fn trapezoid(li: &LogIntegrand, vm: f64, h: f64, stop: f64, lower: Option<f64>) -> f64 {
+    let mut total = li.value(vm).exp();
+    for direction in [1.0, -1.0] {
+        for j in 1..MAX_STEPS {
+            let v = vm + direction * h * j as f64;
+            if lower.is_some_and(|lo| v < lo) {
+                break;
+            }
+            let l = li.value(v);
+            total += l.exp();
+            if l.is_nan() || l < stop {
+                break;
+            }
+        }
+    }
+    total * h
+}
+
+/// Composite Gauss–Legendre panels from the mode `vm` outward (see
+/// [`integrate`]).
+#[allow(clippy::too_many_arguments)]
+fn gauss_legendre_panels(
+    li: &LogIntegrand,
+    vm: f64,
+    curv: f64,
+    lower: Option<f64>,
+    nodes: &[f64],
+    weights: &[f64],
+    layout: Layout,
+    stop: f64,
 ) -> f64 {
-    let (nodes, weights) = rule;
     let panel = |x0: f64, x1: f64| -> f64 {
         let half = 0.5 * (x1 - x0);
         let mid = 0.5 * (x1 + x0);
@@ -565,47 +823,44 @@ fn integrate(
         }
         s * half
     };
-    let vm = mode(li, lower);
-    let (peak, _, curv) = li.eval(vm);
-    if peak.is_nan() || peak < -800.0 {
-        return 0.0;
-    }
-    let stop = peak - LOG_CUTOFF;
+    let width = |c: f64| {
+        if c > 0.0 && c.is_finite() {
+            (layout.sds / c.sqrt()).min(PANEL_MAX)
+        } else {
+            PANEL_MAX
+        }
+    };
     let mut total = 0.0;
+    for direction in [1.0, -1.0] {
+        let mut e = vm;
+        let mut c = -curv;
+        for _ in 0..MAX_STEPS {
+            if direction < 0.0 && lower.is_some_and(|lo| e <= lo) {
+                break;
+            }
+            let mut far = e + direction * width(c);
+            if direction < 0.0 {
+                if let Some(lo) = lower {
+                    far = far.max(lo);
+                }
+            }
+            let mut at_far = li.eval(far);
+            let narrower = width(-at_far.2);
+            if narrower < (far - e).abs() {
+                far = e + direction * narrower;
+                at_far = li.eval(far);
+            }
+            total += if direction > 0.0 {
+                panel(e, far)
+            } else {
+                panel(far, e)
+            };
 
-    // Rightward from the mode.
-    let mut e = vm;
-    let mut c = -curv;
-    for _ in 0..MAX_PANELS {
-        let w = panel_width(li, c, e, 1.0);
-        let next = e + w;
-        total += panel(e, next);
-        let (l, _, d2) = li.eval(next);
-        e = next;
-        c = -d2;
-        if !(l >= stop) {
-            break;
-        }
-    }
-
-    // Leftward from the mode, stopping at the lower limit.
-    let mut e = vm;
-    let mut c = -curv;
-    for _ in 0..MAX_PANELS {
-        if lower.is_some_and(|lo| e <= lo) {
-            break;
-        }
-        let w = panel_width(li, c, e, -1.0);
-        let mut next = e - w;
-        if let Some(lo) = lower {
-            next = next.max(lo);
-        }
-        total += panel(next, e);
-        let (l, _, d2) = li.eval(next);
-        e = next;
-        c = -d2;
-        if !(l >= stop) {
-            break;
+            e = far;
+            c = -at_far.2;
+            if at_far.0.is_nan() || at_far.0 < stop {
+                break;
+            }
         }
     }
     total
@@ -617,9 +872,10 @@ mod tests {
 
     #[test]
     fn gauss_legendre_rule_is_exact_for_polynomials() {
-        // A 10-point rule integrates x^j exactly on [−1, 1] for j ≤ 19.
+        // An n-point rule integrates x^j exactly on [−1, 1] for j < 2n.
         let (x, w) = gauss_legendre();
-        for j in 0..20 {
+        assert_eq!(x.len(), GL_POINTS);
+        for j in 0..(2 * GL_POINTS as i32) {
             let got: f64 = x.iter().zip(w).map(|(xi, wi)| wi * xi.powi(j)).sum();
             let want = if j % 2 == 0 {
                 2.0 / (j as f64 + 1.0)
@@ -642,9 +898,83 @@ mod tests {
                 shape: Shape::Exponential { sigma: 0.0 },
                 tau: 1.0,
             };
-            let total = integrate(&li, None, gauss_legendre());
+            let (x, w) = gauss_legendre();
+            let total = integrate(&li, None, 0.0, x, w, Layout::for_order(k)).0;
             assert!((total - 1.0).abs() < 1e-14, "k = {k}: {total}");
         }
+    }
+
+    /// Agreement of the production layouts with the fine reference.
+    const LAYOUT_TOL: f64 = 2e-15;
+
+    #[test]
+    fn quadrature_matches_a_fine_reference() {
+        // Reference: 20-point Gauss–Legendre panels half a (local) standard
+        // deviation wide, cut off 50 below the peak; its own error is at
+        // rounding level (the GL error bound for these widths is < 1e-30).
+        let (rx, rw) = gauss_legendre_rule(20);
+        let reference = Layout {
+            sds: 0.5,
+            trapezoid: None,
+            cutoff: 50.0,
+        };
+        let (x, w) = gauss_legendre();
+        let shapes = [
+            Shape::Exponential { sigma: 20.0 },
+            Shape::Exponential { sigma: 0.69 },
+            Shape::Exponential { sigma: 0.05 },
+            Shape::Exponential { sigma: 1e-4 },
+            Shape::Hyperbolic {
+                rate: 0.2,
+                power: 1.0,
+            },
+            Shape::Hyperbolic {
+                rate: 1.0,
+                power: 2.5,
+            },
+            Shape::Hyperbolic {
+                rate: 0.01,
+                power: 0.3,
+            },
+            Shape::Hyperbolic {
+                rate: 50.0,
+                power: 8.0,
+            },
+            Shape::Hyperbolic {
+                rate: 1e-5,
+                power: 0.05,
+            },
+        ];
+        let mut worst = 0.0_f64;
+        for shape in shapes {
+            for k in [1u32, 2, 3, 4, 5, 9, 10, 29, 30, 99, 100, 300, 1000] {
+                let kf = f64::from(k);
+                let ln_c = 0.5 * (kf / (2.0 * PI)).ln() - stirling_error(u64::from(k));
+                for tau in [1.0, 2.0, 7.0, 25.0, 120.0, 1024.0, 1e5] {
+                    let li = LogIntegrand {
+                        k: kf,
+                        ln_c,
+                        shape,
+                        tau,
+                    };
+                    for lower in [
+                        None,
+                        Some((tau / 3.0f64).ln()),
+                        Some((tau / (1.1 * tau)).ln()),
+                        Some(-3.0),
+                    ] {
+                        let want = integrate(&li, lower, 0.0, &rx, &rw, reference).0;
+                        let got = integrate(&li, lower, 0.0, x, w, Layout::for_order(k)).0;
+                        worst = worst.max((got - want).abs());
+                        assert!(
+                            (got - want).abs() <= LAYOUT_TOL,
+                            "k={k} τ={tau} lower={lower:?}: {got} vs {want}"
+                        );
+                    }
+                }
+            }
+        }
+        println!("largest quadrature difference: {worst:e}");
     }
 
     #[test]
