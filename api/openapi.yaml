@@ -83,8 +83,8 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/Health'
-              example: {status: ok}
+                $ref: '#/components/schemas/Readiness'
+              example: {status: ready, libraries: 1}
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
         '503':
@@ -578,14 +578,14 @@ paths:
         - bearerAuth: []
       responses:
         '200':
-          description: The libraries now served.
+          description: The ids of the libraries now served.
           headers:
             x-request-id:
               $ref: '#/components/headers/RequestId'
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/LibraryList'
+                $ref: '#/components/schemas/ReloadResult'
         '401':
           $ref: '#/components/responses/Unauthorized'
         '404':
@@ -755,6 +755,29 @@ components:
       properties:
         status:
           const: ok
+
+    ReloadResult:
+      type: object
+      required: [libraries]
+      additionalProperties: false
+      properties:
+        libraries:
+          description: The ids of the libraries now served, sorted.
+          type: array
+          items:
+            type: string
+
+    Readiness:
+      type: object
+      required: [status, libraries]
+      additionalProperties: false
+      properties:
+        status:
+          const: ready
+        libraries:
+          description: How many libraries are being served.
+          type: integer
+          minimum: 1
 
     K:
       description: |
@@ -1177,10 +1200,10 @@ components:
           $ref: '#/components/schemas/K'
         max_steps:
           type: integer
-          minimum: 1
+          minimum: 0
           maximum: 100000
           description: |
-            Default: a horizon's steps, a window's end, a deadline, else the library's
+            The most steps to take (0 takes none). Default: a horizon's steps, a window's end, a deadline, else the library's
             horizon H (at most 100 000).
         seed:
           type: integer

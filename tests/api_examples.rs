@@ -880,10 +880,6 @@ fn validator_rejects_wrong_bodies() {
         ),
         (
             "RolloutRequest",
-            json!({"state": 0, "discount": horizon(1), "max_steps": 0}),
-        ),
-        (
-            "RolloutRequest",
             json!({"state": 0, "discount": horizon(1), "max_steps": 100_001}),
         ),
         (
@@ -1040,7 +1036,7 @@ async fn wait_ready(api: &Api) {
         }
     }
     let ready = api.get("/readyz", &[]).expect(200).await;
-    assert_eq!(ready.json, json!({"status": "ok"}));
+    assert_eq!(ready.json, json!({"status": "ready", "libraries": 1}));
 }
 
 /// Every operation of the document, with its success and error statuses, against the real
@@ -1085,7 +1081,7 @@ async fn contract() {
         .as_array()
         .unwrap()
         .iter()
-        .any(|l| l["id"] == LIB));
+        .any(|l| l == LIB));
     admin
         .post(
             "/v1/libraries/{id}/decide",
@@ -1751,7 +1747,6 @@ async fn rollout(api: &Api, summary: &Value) {
         .await;
 
     for body in [
-        json!({"state": "0,0", "discount": horizon(20), "max_steps": 0}),
         json!({"state": "0,0", "discount": horizon(20), "max_steps": 100_001}),
         json!({"state": "0,0", "discount": horizon(20), "seed": -1}),
         json!({"state": "0,0", "discount": {"kind": "exponential", "gamma": 2}}),

@@ -947,13 +947,21 @@ fn serve_refuses_bad_directories() {
 }
 
 /// `fechner serve` without a library directory serves the built-in `fig5`,
-/// logs `listening on ADDR`, and exits 0 on SIGTERM.
+/// and on the repository's `policies/` serves `fig5.json` (skipping the MDP
+/// source `fig5.mdp.json` beside it); it logs `listening on ADDR`, and exits
+/// 0 on SIGTERM.
 #[cfg(unix)]
 #[tokio::test]
 async fn serve_runs_and_stops_on_sigterm() {
-    use std::io::{BufRead, BufReader};
     let missing = tempfile::tempdir().expect("tempdir");
-    let mut child = serve(&missing.path().join("absent"))
+    serve_fig5_then_stop(&missing.path().join("absent")).await;
+    serve_fig5_then_stop(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies")).await;
+}
+
+#[cfg(unix)]
+async fn serve_fig5_then_stop(dir: &std::path::Path) {
+    use std::io::{BufRead, BufReader};
+    let mut child = serve(dir)
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("spawn fechner");
@@ -987,6 +995,7 @@ async fn serve_runs_and_stops_on_sigterm() {
         .await
         .expect("json");
     assert_eq!(libs["libraries"][0]["id"], "fig5");
+    assert_eq!(libs["libraries"].as_array().map(Vec::len), Some(1));
     let killed = std::process::Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()

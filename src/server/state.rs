@@ -215,11 +215,16 @@ impl AppState {
     }
 }
 
+/// File names ending so are MDP sources, not libraries: `serve` skips them.
+pub const MDP_SOURCE_SUFFIX: &str = ".mdp.json";
+
 /// Id of the built-in library served where the directory does not exist.
 pub const REFERENCE_ID: &str = "fig5";
 
 /// Every library file (`*.json`, `*.safetensors`) of `dir`, id = file stem,
 /// sorted by id; the built-in reference library where `dir` does not exist.
+/// Files named `*.mdp.json` are the MDP sources libraries are built from
+/// (`policies/fig5.mdp.json` beside `policies/fig5.json`) and are skipped.
 ///
 /// # Errors
 /// A file that fails to load, two files with one stem, or no library file.
@@ -241,7 +246,11 @@ pub fn load_libraries(dir: &Path) -> Result<Vec<(String, Library)>, LibraryError
         let is_library = path.extension().and_then(|e| e.to_str()).is_some_and(|e| {
             e.eq_ignore_ascii_case("json") || e.eq_ignore_ascii_case("safetensors")
         });
-        if !is_library || !path.is_file() {
+        let is_mdp_source = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| n.to_ascii_lowercase().ends_with(MDP_SOURCE_SUFFIX));
+        if !is_library || is_mdp_source || !path.is_file() {
             continue;
         }
         let Some(stem) = path
