@@ -4,8 +4,10 @@
 
 mod file;
 mod flat;
+mod view;
 
 pub use flat::{Flat3, Nested};
+pub use view::{DecisionView, KJson};
 
 use crate::maths::discount::{Discount, Order};
 use crate::maths::mdp::{Mdp, PROBABILITY_SUM_TOLERANCE};
@@ -528,53 +530,7 @@ impl Library {
 
     /// The decision as the JSON object of contract §7.
     pub fn decision_json(&self, d: &Decision) -> Value {
-        let mut out = Map::new();
-        out.insert("state".into(), json!(self.states[d.state]));
-        let chosen_value = d
-            .chosen
-            .and_then(|c| d.values.iter().find(|(p, _)| *p == c).map(|&(_, v)| v));
-        out.insert(
-            "policy".into(),
-            d.chosen
-                .map_or(Value::Null, |p| json!(self.policies[p].name)),
-        );
-        out.insert(
-            "action".into(),
-            d.chosen
-                .and_then(|p| self.policies[p].actions[d.state].most_probable())
-                .map_or(Value::Null, |a| json!(self.actions[a])),
-        );
-        out.insert(
-            "value".into(),
-            chosen_value.map_or(Value::Null, |v| json!(v)),
-        );
-        out.insert("k".into(), d.k.to_json());
-        let values = d
-            .values
-            .iter()
-            .map(|&(p, v)| {
-                let action = &self.policies[p].actions[d.state];
-                let mut o = Map::new();
-                o.insert("policy".into(), json!(self.policies[p].name));
-                o.insert("value".into(), json!(v));
-                o.insert(
-                    "action".into(),
-                    action
-                        .most_probable()
-                        .map_or(Value::Null, |a| json!(self.actions[a])),
-                );
-                if let Action::Stochastic(dist) = action {
-                    let probs: Map<String, Value> = dist
-                        .iter()
-                        .map(|&(a, pr)| (self.actions[a].clone(), json!(pr)))
-                        .collect();
-                    o.insert("action_probs".into(), Value::Object(probs));
-                }
-                Value::Object(o)
-            })
-            .collect();
-        out.insert("values".into(), Value::Array(values));
-        Value::Object(out)
+        serde_json::to_value(DecisionView::new(self, d, None)).unwrap_or(Value::Null)
     }
 
     /// Post-k timeline `g̃_k(τ*)` of `policy` at `state`, at each `tau_star`.

@@ -6,9 +6,8 @@ use super::error::{ApiError, Problem};
 use super::extract::{JsonBody, PathParam};
 use super::libraries::library;
 use super::state::{AppState, LoadedLibrary};
-use crate::library::{Decision, Library};
+use crate::library::{Decision, DecisionView, Library};
 use crate::maths::discount::{Discount, Order};
-use crate::maths::policy::Action;
 use axum::body::Body;
 use axum::extract::State;
 use axum::http::{header, HeaderValue};
@@ -51,19 +50,11 @@ pub fn resolve_state(lib: &Library, v: &Value) -> Result<usize, ApiError> {
     Ok(lib.resolve_state(v, "state")?)
 }
 
-/// Checks that `lib` answers order `k`.
+/// Checks that `lib` answers order `k`; `path` names the field in the error.
 pub fn check_k(lib: &Library, k: Order, path: &str) -> Result<Order, ApiError> {
-    match k {
-        Order::Exact if !lib.is_exact() => Err(ApiError::invalid(
-            path,
-            "k = \"exact\" needs exact timelines, and this library is laplace-only: give an integer k",
-        )),
-        Order::Post(n) if n > lib.max_k() => Err(ApiError::invalid(
-            path,
-            format!("k = {n} is beyond what this library answers: at most {}", lib.max_k()),
-        )),
-        _ => Ok(k),
-    }
+    lib.check_order(k)
+        .map(|()| k)
+        .map_err(|e| ApiError::invalid(path, e.message))
 }
 
 /// A request's `k`, or the library's default.
@@ -257,121 +248,4 @@ struct ItemError<'a> {
     error: &'a Problem,
     #[serde(skip_serializing_if = "Option::is_none")]
     id: Option<&'a Value>,
-}
-
-/// `k` as JSON: a number, or `"exact"`.
-#[derive(Debug, Clone, Copy)]
-pub struct KJson(pub Order);
-
-impl Serialize for KJson {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        match self.0 {
-            Order::Post(k) => s.serialize_u32(k),
-            Order::Exact => s.serialize_str("exact"),
-        }
-    }
-}
-
-/// The decision JSON of contract §7, borrowing from the library.
-pub struct DecisionView<'a> {
-    lib: &'a Library,
-    decision: &'a Decision,
-    id: Option<&'a Value>,
-}
-
-impl<'a> DecisionView<'a> {
-    /// The view of `decision` on `lib`, echoing `id` if given.
-    pub fn new(lib: &'a Library, decision: &'a Decision, id: Option<&'a Value>) -> Self {
-        DecisionView { lib, decision, id }
-    }
-}
-
-fn action_at(lib: &Library, policy: usize, state: usize) -> Option<&Action> {
-    lib.policies.get(policy)?.actions.get(state)
-}
-
-fn action_name(lib: &Library, action: Option<usize>) -> Option<&str> {
-    action.and_then(|a| lib.actions.get(a)).map(String::as_str)
-}
-
-impl Serialize for DecisionView<'_> {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let (lib, d) = (self.lib, self.decision);
-        let chosen = d.chosen;
-        let policy = chosen
-            .and_then(|p| lib.policies.get(p))
-            .map(|p| p.name.as_str());
-        let action = chosen
-            .and_then(|p| action_at(lib, p, d.state))
-            .and_then(|a| action_name(lib, a.most_probable()));
-        let value = chosen
-            .and_then(|p| d.values.iter().find(|(q, _)| *q == p))
-            .map(|(_, v)| *v);
-        let mut map = s.serialize_map(None)?;
-        map.serialize_entry(
-            "state",
-            lib.states.get(d.state).map(String::as_str).unwrap_or(""),
-        )?;
-        map.serialize_entry("policy", &policy)?;
-        map.serialize_entry("action", &action)?;
-        map.serialize_entry("value", &value)?;
-        map.serialize_entry("k", &KJson(d.k))?;
-        map.serialize_entry("values", &ValuesView { lib, decision: d })?;
-        if let Some(id) = self.id {
-            map.serialize_entry("id", id)?;
-        }
-        map.end()
-    }
-}
-
-struct ValuesView<'a> {
-    lib: &'a Library,
-    decision: &'a Decision,
-}
-
-impl Serialize for ValuesView<'_> {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let (lib, d) = (self.lib, self.decision);
-        let mut seq = s.serialize_seq(Some(d.values.len()))?;
-        for &(p, value) in &d.values {
-            let act = action_at(lib, p, d.state);
-            seq.serialize_element(&PolicyValue {
-                policy: lib.policies.get(p).map(|p| p.name.as_str()).unwrap_or(""),
-                value,
-                action: act.and_then(|a| action_name(lib, a.most_probable())),
-                action_probs: match act {
-                    Some(Action::Stochastic(dist)) => Some(Probs { lib, dist }),
-                    _ => None,
-                },
-            })?;
-        }
-        seq.end()
-    }
-}
-
-#[derive(Serialize)]
-struct PolicyValue<'a> {
-    policy: &'a str,
-    value: f64,
-    action: Option<&'a str>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    action_probs: Option<Probs<'a>>,
-}
-
-struct Probs<'a> {
-    lib: &'a Library,
-    dist: &'a [(usize, f64)],
-}
-
-impl Serialize for Probs<'_> {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let mut map = s.serialize_map(Some(self.dist.len()))?;
-        for &(a, p) in self.dist {
-            map.serialize_entry(
-                self.lib.actions.get(a).map(String::as_str).unwrap_or(""),
-                &p,
-            )?;
-        }
-        map.end()
-    }
 }

@@ -1,12 +1,13 @@
 //! Episodes (contract §7, paper Alg. 1): a spec fixed at the start and
 //! shifted by one step per call, on the library the episode started on.
 
-use super::decide::{decide_prepared, prepare_k, resolve_state, DecisionView};
+use super::decide::{decide_prepared, prepare_k, resolve_state};
 use super::error::ApiError;
 use super::extract::{JsonBody, PathParam};
 use super::libraries::library;
 use super::rng::random_id;
 use super::state::{AppState, LoadedLibrary};
+use crate::library::DecisionView;
 use crate::maths::discount::{Discount, Order};
 use axum::extract::State;
 use axum::http::StatusCode;

@@ -1,9 +1,10 @@
 //! `GET /v1/libraries`, `GET /v1/libraries/{id}` and the timeline route.
 
-use super::decide::{check_k, KJson};
+use super::decide::check_k;
 use super::error::ApiError;
 use super::extract::{PathParam, QueryParams};
 use super::state::{AppState, LoadedLibrary};
+use crate::library::KJson;
 use crate::maths::discount::Order;
 use axum::extract::State;
 use axum::response::{IntoResponse, Response};
