@@ -1007,3 +1007,58 @@ async fn serve_fig5_then_stop(dir: &std::path::Path) {
         .expect("wait");
     assert_eq!(status.code(), Some(0));
 }
+
+// ---- the paper's Fig. 5 claim, over HTTP ----
+
+/// fig5's rewards and their shortest distances from the start (see
+/// `policies/fig5.mdp.json`).
+const FIG5_GOALS: [(f64, u32); 5] = [(1.0, 4), (2.0, 10), (3.0, 16), (4.0, 27), (5.0, 37)];
+
+fn fig5_best_within(steps: u32) -> f64 {
+    FIG5_GOALS
+        .iter()
+        .filter(|&&(_, d)| d <= steps)
+        .map(|&(r, _)| r)
+        .fold(0.0, f64::max)
+}
+
+async fn fig5_rollout_totals(app: &TestApp, k: Value) -> Vec<(u32, f64)> {
+    let mut out = Vec::new();
+    for steps in 1..=60u32 {
+        let r = app
+            .post(
+                "/v1/libraries/fig5/rollout",
+                &json!({"state": "0,0", "discount": {"kind": "horizon", "steps": steps}, "k": k}),
+            )
+            .await;
+        assert_eq!(r.status, 200, "{}", r.text);
+        let body = r.json();
+        assert!(body["steps"].as_array().map_or(0, Vec::len) <= steps as usize);
+        out.push((steps, body["total_reward"].as_f64().unwrap_or(f64::NAN)));
+    }
+    out
+}
+
+/// Paper Fig. 5 on `policies/fig5.json` through `POST …/rollout`: with
+/// `k: "exact"` the agent reaches the largest reward reachable within T steps
+/// for every T from 1 to 60; with k = 30 the fraction is reported (README).
+#[tokio::test]
+async fn fig5_rollouts_reach_the_best_reward() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let config = common::test_config(&dir);
+    let state = AppState::new(
+        vec![("fig5".to_string(), fechner::library::Library::reference())],
+        config,
+    );
+    let app = spawn_state(state, dir).await;
+    for (steps, total) in fig5_rollout_totals(&app, json!("exact")).await {
+        assert_eq!(total, fig5_best_within(steps), "T = {steps}");
+    }
+    let k30 = fig5_rollout_totals(&app, json!(30)).await;
+    let hits = k30
+        .iter()
+        .filter(|&&(steps, total)| total == fig5_best_within(steps))
+        .count();
+    eprintln!("fig5 over HTTP, k = 30: best reward reached for {hits} of 60 horizons");
+    assert!(hits >= 50, "only {hits} of 60");
+}
