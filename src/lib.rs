@@ -16,6 +16,7 @@
 //!   - [`maths::mdp`]: MDPs, gridworld and general form, parsed and validated.
 //!   - [`maths::policy`]: policies (`goals`, `optimal:γ,…`, `explicit`).
 //!   - [`maths::evaluate`]: exact timelines `g(τ)` and Laplace samples `V_γ`.
+//!   - [`maths::inversion`]: values and timelines from Laplace samples alone (fit, online Post).
 //!   - [`maths::decide`]: values of a library's policies and the decision.
 //! - [`library`]: the `fechner.library/v1` file format: read, validate, write.
 //! - [`build`]: MDP file to library (what `fechner build` runs).

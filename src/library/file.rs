@@ -47,4 +47,6 @@ pub(super) struct RawDefaults {
     pub k: Option<Value>,
     #[serde(default)]
     pub horizon: Option<usize>,
+    #[serde(default)]
+    pub precision: Option<f64>,
 }

@@ -7,7 +7,8 @@ mod flat;
 
 pub use flat::{Flat3, Nested};
 
-use crate::maths::discount::{Discount, Order};
+use crate::maths::discount::{Discount, Order, MAX_K};
+use crate::maths::inversion::{Inverter, DEFAULT_FIT};
 use crate::maths::mdp::{Mdp, PROBABILITY_SUM_TOLERANCE};
 use crate::maths::policy::{Action, Policy};
 use crate::maths::InputError;
@@ -18,6 +19,7 @@ use std::collections::HashMap;
 use std::fmt;
 use std::io::Write;
 use std::path::Path;
+use std::sync::Arc;
 
 /// `defaults.k` when a file gives none.
 pub const DEFAULT_K: Order = Order::Post(30);
@@ -72,7 +74,32 @@ pub struct Library {
     pub default_k: Order,
     /// Timeline range H: the exact timelines' horizon, or `defaults.horizon`.
     pub horizon: usize,
+    /// `defaults.precision`: the relative precision ε of `values` that a
+    /// Laplace-only library states (`|V̂ − V| ≤ ε·M`); `None` assumes
+    /// [`crate::maths::inversion::DEFAULT_PRECISION`].
+    pub precision: Option<f64>,
     state_index: HashMap<String, usize>,
+    /// The inversion of a Laplace-only library's grid, and its max_k.
+    laplace: Option<Arc<Laplace>>,
+}
+
+/// What a Laplace-only library answers from.
+#[derive(Debug, Clone, PartialEq)]
+struct Laplace {
+    inverter: Inverter,
+    max_k: u32,
+}
+
+impl Laplace {
+    fn new(gammas: &[f64], horizon: usize, precision: Option<f64>) -> Result<Laplace, InputError> {
+        let mut options = DEFAULT_FIT;
+        if let Some(p) = precision {
+            options.precision = p;
+        }
+        let inverter = Inverter::new(gammas, horizon, options)?;
+        let max_k = inverter.max_k(MAX_K);
+        Ok(Laplace { inverter, max_k })
+    }
 }
 
 /// Why a library file was refused: the file and the first problem.
@@ -128,9 +155,45 @@ impl Library {
         self.timelines.is_some()
     }
 
-    /// The largest `k` this library answers (1000 for exact libraries).
+    /// The largest `k` this library answers: 1000 for exact libraries; for a
+    /// Laplace-only library the largest k whose answers its γ grid (and
+    /// stated precision) keep within
+    /// [`crate::maths::inversion::MAX_K_BOUND`]` · M`, worked out at load
+    /// ([`Inverter::max_k`]). 0 when the grid answers no k.
     pub fn max_k(&self) -> u32 {
-        crate::maths::discount::MAX_K
+        self.laplace.as_ref().map_or(MAX_K, |l| l.max_k)
+    }
+
+    /// The inversion of a Laplace-only library's grid; `None` for an exact
+    /// library.
+    pub fn inverter(&self) -> Option<&Inverter> {
+        self.laplace.as_ref().map(|l| &l.inverter)
+    }
+
+    /// The same library stating that its values are good to `precision`
+    /// (relative to the reward mass); a Laplace-only library's inversion and
+    /// max_k follow it.
+    ///
+    /// # Errors
+    /// A precision outside (0, 1).
+    pub fn with_precision(mut self, precision: Option<f64>) -> Result<Library, InputError> {
+        if let Some(p) = precision {
+            if !(p > 0.0 && p < 1.0) {
+                return Err(InputError::new(
+                    "defaults.precision",
+                    format!("must be in (0, 1), got {p}"),
+                ));
+            }
+        }
+        self.precision = precision;
+        if !self.is_exact() {
+            self.laplace = Some(Arc::new(Laplace::new(
+                &self.gammas,
+                self.horizon,
+                precision,
+            )?));
+        }
+        Ok(self)
     }
 
     /// Loads and validates a library file. The encoding is chosen by the
@@ -302,6 +365,7 @@ impl Library {
         let defaults = raw.defaults.unwrap_or(file::RawDefaults {
             k: None,
             horizon: None,
+            precision: None,
         });
         let default_k = match &defaults.k {
             None => DEFAULT_K,
@@ -329,6 +393,21 @@ impl Library {
                 "\"exact\" needs exact timelines; this library is Laplace-only",
             ));
         }
+        if let Some(p) = defaults.precision {
+            if !(p > 0.0 && p < 1.0) {
+                return Err(InputError::new(
+                    "defaults.precision",
+                    format!("must be in (0, 1), got {p}"),
+                ));
+            }
+        }
+        let laplace = match timelines {
+            Some(_) => None,
+            None => Some(Arc::new(
+                Laplace::new(&raw.gammas, horizon, defaults.precision)
+                    .map_err(|e| InputError::new(e.path, e.message))?,
+            )),
+        };
         Ok(Library {
             name: raw.name.unwrap_or_default(),
             description: raw.description.unwrap_or_default(),
@@ -341,7 +420,9 @@ impl Library {
             model,
             default_k,
             horizon,
+            precision: defaults.precision,
             state_index,
+            laplace,
         })
     }
 
@@ -393,6 +474,7 @@ impl Library {
             defaults: Some(file::RawDefaults {
                 k: Some(default_k.to_json()),
                 horizon: Some(horizon),
+                precision: None,
             }),
         };
         Library::from_raw(raw)
@@ -465,34 +547,55 @@ impl Library {
             )),
             Order::Post(k) if k > self.max_k() => Err(InputError::new(
                 "k",
-                format!("k = {k} is above this library's max_k = {}", self.max_k()),
+                if self.is_exact() {
+                    format!("k = {k} is above this library's max_k = {}", self.max_k())
+                } else {
+                    format!(
+                        "k = {k} is above this library's max_k = {}: its {} discount factors do not resolve a finer timeline (give k <= {})",
+                        self.max_k(),
+                        self.gammas.len(),
+                        self.max_k()
+                    )
+                },
             )),
             _ => Ok(()),
         }
     }
 
-    /// The weight vector of `(discount, k)` on this library: `F_k(τ)`, τ = 1..=H
-    /// for an exact library. It depends only on `(discount, k)`: cache it.
+    /// The weight vector of `(discount, k)` on this library. It depends only
+    /// on `(discount, k)`: cache it.
+    ///
+    /// - Exact library: `F_k(τ)`, τ = 1..=H, so that a value is `Σ_τ g(τ)·F_k(τ)`.
+    /// - Laplace-only library: coefficients `c_j` over the γ grid with
+    ///   `Σ_j c_j γ_j^{τ−1} ≈ F_k(τ)` on τ = 1..=H (the regularized fit of
+    ///   [`crate::maths::inversion`]), so that a value is `Σ_j c_j V_γj(s)`
+    ///   (that is `Σ_j (c_j/γ_j)·W_j` on the arrival-time transform).
     ///
     /// # Errors
     /// `k` not answered by this library (see [`Library::check_order`]).
     pub fn weights(&self, discount: &Discount, k: Order) -> Result<Vec<f64>, InputError> {
         self.check_order(k)?;
-        if !self.is_exact() {
-            return Err(InputError::new(
-                "library",
-                "decisions from Laplace-only libraries are not available in this version",
-            ));
+        let f = crate::maths::weights::weights(discount, k, self.horizon);
+        match (&self.laplace, k) {
+            (Some(l), Order::Post(k)) => Ok(l.inverter.fit(k, &f)),
+            _ => Ok(f),
         }
-        Ok(crate::maths::weights::weights(discount, k, self.horizon))
     }
 
     /// The value of `policy` at `state` for weights from [`Library::weights`].
     pub fn value(&self, state: usize, policy: usize, weights: &[f64]) -> f64 {
-        match self.exact_timeline(state, policy) {
-            Some(g) => g.iter().zip(weights).map(|(g, w)| g * w).sum(),
-            None => 0.0,
-        }
+        let row = match self.exact_timeline(state, policy) {
+            Some(g) => g,
+            None => self.samples(state, policy),
+        };
+        row.iter().zip(weights).map(|(x, w)| x * w).sum()
+    }
+
+    /// The Laplace samples `V_γj`, j = 1..m, of `policy` at `state`.
+    pub fn samples(&self, state: usize, policy: usize) -> &[f64] {
+        let m = self.gammas.len();
+        let start = (policy * self.n_states() + state) * m;
+        self.values.get(start..start + m).unwrap_or(&[])
     }
 
     /// The decision at `state` with weights from [`Library::weights`] for
@@ -577,10 +680,12 @@ impl Library {
         Value::Object(out)
     }
 
-    /// Post-k timeline `g̃_k(τ*)` of `policy` at `state`, at each `tau_star`.
+    /// Post-k timeline `g̃_k(τ*)` of `policy` at `state`, at each `tau_star`:
+    /// from the exact timeline, or, for a Laplace-only library, `Σ_j c_j V_γj`
+    /// with `c` the fit of `Φ_k(·, τ*)` over τ = 1..=H.
     ///
     /// # Errors
-    /// `k` beyond what the library answers, or a Laplace-only library.
+    /// `k` beyond what the library answers.
     pub fn post_timeline(
         &self,
         state: usize,
@@ -589,16 +694,23 @@ impl Library {
         tau_star: &[f64],
     ) -> Result<Vec<f64>, InputError> {
         self.check_order(Order::Post(k))?;
-        let Some(g) = self.exact_timeline(state, policy) else {
-            return Err(InputError::new(
-                "library",
-                "timelines of Laplace-only libraries are not available in this version",
-            ));
-        };
-        Ok(tau_star
-            .iter()
-            .map(|&t| crate::maths::weights::post_timeline(k, g, t))
-            .collect())
+        if let Some(g) = self.exact_timeline(state, policy) {
+            return Ok(tau_star
+                .iter()
+                .map(|&t| crate::maths::weights::post_timeline(k, g, t))
+                .collect());
+        }
+        let v = self.samples(state, policy);
+        Ok(match &self.laplace {
+            Some(l) => tau_star
+                .iter()
+                .map(|&t| {
+                    let c = l.inverter.fit_timeline(k, t);
+                    c.iter().zip(v).map(|(c, v)| c * v).sum()
+                })
+                .collect(),
+            None => vec![0.0; tau_star.len()],
+        })
     }
 
     /// The exact timeline `g(τ)`, τ = 1..=H, of `policy` at `state`; `None` for
@@ -658,11 +770,14 @@ impl Serialize for Library {
         if let Some(model) = &self.model {
             map.serialize_entry("model", &model.document)?;
         }
-        let defaults = if self.is_exact() {
-            json!({"k": self.default_k.to_json()})
-        } else {
-            json!({"k": self.default_k.to_json(), "horizon": self.horizon})
-        };
+        let mut defaults = Map::new();
+        defaults.insert("k".into(), self.default_k.to_json());
+        if !self.is_exact() {
+            defaults.insert("horizon".into(), json!(self.horizon));
+        }
+        if let Some(p) = self.precision {
+            defaults.insert("precision".into(), json!(p));
+        }
         map.serialize_entry("defaults", &defaults)?;
         map.end()
     }

@@ -3,6 +3,7 @@
 pub mod decide;
 pub mod discount;
 pub mod evaluate;
+pub mod inversion;
 pub mod mdp;
 pub mod policy;
 pub mod special;
