@@ -1,4 +1,4 @@
-//! The `fechner` command line: `build`, `serve`, `decide`. It parses flags and
+//! The `fechner` command line: `build`, `serve`, `decide`, `fidelity`. It parses flags and
 //! calls the library; errors go to stderr with exit status 2 (input) or 1
 //! (anything else).
 
@@ -61,6 +61,21 @@ enum Command {
         #[arg(long)]
         k: Option<String>,
     },
+    /// Measure a Laplace-only library against the exact one on an MDP
+    /// (markdown table on stdout).
+    Fidelity {
+        /// The MDP file (JSON).
+        mdp: PathBuf,
+        /// Number of discount factors.
+        #[arg(long, default_value_t = DEFAULT_GAMMAS)]
+        gammas: usize,
+        /// Timeline horizon H.
+        #[arg(long, default_value_t = DEFAULT_HORIZON)]
+        horizon: usize,
+        /// Seed of the sample noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
 }
 
 /// A failure and its exit status.
@@ -98,6 +113,12 @@ fn main() -> ExitCode {
             discount,
             k,
         } => run_decide(&library, &state, &discount, k.as_deref()),
+        Command::Fidelity {
+            mdp,
+            gammas,
+            horizon,
+            seed,
+        } => run_fidelity(&mdp, gammas, horizon, seed),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -201,5 +222,23 @@ fn run_decide(library: &Path, state: &str, discount: &str, k: Option<&str>) -> R
         .map_err(|e| Failure::Input(e.to_string()))?;
     let decision = lib.decide(s, k, &weights, None);
     println!("{}", lib.decision_json(&decision));
+    Ok(())
+}
+
+fn run_fidelity(mdp: &Path, gammas: usize, horizon: usize, seed: u64) -> Result<(), Failure> {
+    let doc = read_json(mdp)?;
+    let opts = fechner::fidelity::FidelityOptions {
+        gammas,
+        horizon,
+        seed,
+        ..Default::default()
+    };
+    let stem = mdp
+        .file_stem()
+        .map(|s| s.to_string_lossy().trim_end_matches(".mdp").to_string())
+        .unwrap_or_default();
+    let report = fechner::fidelity::fidelity(&doc, &stem, &opts)
+        .map_err(|e| Failure::Input(format!("{}: {e}", mdp.display())))?;
+    print!("{}", fechner::fidelity::markdown(&report));
     Ok(())
 }
