@@ -549,6 +549,11 @@ impl Library {
                 "k",
                 if self.is_exact() {
                     format!("k = {k} is above this library's max_k = {}", self.max_k())
+                } else if self.max_k() == 0 {
+                    format!(
+                        "k = {k} is above this library's max_k = 0: its {} discount factors are too few (or too imprecise) to answer any k within the accuracy target; rebuild it with more",
+                        self.gammas.len()
+                    )
                 } else {
                     format!(
                         "k = {k} is above this library's max_k = {}: its {} discount factors do not resolve a finer timeline (give k <= {})",

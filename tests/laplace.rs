@@ -1,0 +1,303 @@
+//! Laplace-only libraries: inversion of known transforms against the closed
+//! forms of Post-k, libraries built from exact samples against the exact
+//! ones, the max_k refusals, irregular and extreme grids.
+
+use fechner::build::{build, BuildOptions};
+use fechner::fidelity::{fidelity, twin, FidelityOptions, SplitMix64};
+use fechner::library::Library;
+use fechner::maths::discount::{Discount, Order};
+use fechner::maths::evaluate::default_gammas;
+use fechner::maths::inversion::{Inverter, DEFAULT_FIT, MAX_GRID, MIN_GRID};
+use fechner::maths::weights::{impulse_response, post_timeline, weights};
+use serde_json::Value;
+
+/// Largest error of a value, as a fraction of the reward mass, for exact
+/// samples at k ≤ 10 on the default grid (measured: below 1e-5).
+const VALUE_TOLERANCE: f64 = 1e-4;
+/// Largest error of one point of a Post-k timeline (k ≤ 10), as a fraction
+/// of the largest value of the exact Post-k timeline.
+const TIMELINE_TOLERANCE: f64 = 1e-3;
+/// The fidelity targets of the issue: k ≤ 10, exact samples.
+const TARGET_VALUE_ERROR: f64 = 5e-3;
+const TARGET_AGREEMENT: f64 = 0.95;
+
+fn specs() -> Vec<Discount> {
+    let mut out: Vec<Discount> = [1.0, 3.0, 10.0, 25.0, 40.0, 100.0]
+        .iter()
+        .map(|&steps| Discount::Horizon {
+            steps,
+            deadline: None,
+        })
+        .collect();
+    out.extend([0.01, 0.2, 1.0].iter().map(|&rate| Discount::Hyperbolic {
+        rate,
+        power: 1.0,
+        deadline: None,
+    }));
+    out.push(Discount::Exponential {
+        gamma: 0.9,
+        deadline: None,
+    });
+    out.push(Discount::Window {
+        from: 10.0,
+        to: Some(50.0),
+        deadline: None,
+    });
+    out
+}
+
+/// Laplace samples `V_j = Σ_τ γ_j^{τ−1} g(τ)` of a timeline given on τ = 1..len.
+fn samples(gammas: &[f64], g: &[f64]) -> Vec<f64> {
+    gammas
+        .iter()
+        .map(|&gm| {
+            g.iter()
+                .enumerate()
+                .map(|(i, &x)| x * gm.powi(i as i32))
+                .sum()
+        })
+        .collect()
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Checks values and timeline points of `g` recovered from its samples on
+/// `gammas` against the closed-form Post-k results.
+fn check_timeline(gammas: &[f64], horizon: usize, g: &[f64], ks: &[u32], what: &str) {
+    let inv = Inverter::new(gammas, horizon, DEFAULT_FIT).unwrap();
+    let v = samples(gammas, g);
+    let mass: f64 = g.iter().map(|x| x.abs()).sum();
+    for &k in ks {
+        for d in specs() {
+            let f = weights(&d, Order::Post(k), horizon);
+            let exact = dot(g, &f);
+            let got = dot(&inv.fit(k, &f), &v);
+            assert!(
+                (got - exact).abs() <= VALUE_TOLERANCE * mass,
+                "{what}, k = {k}, {d:?}: {got} vs closed form {exact}"
+            );
+        }
+        let taus: Vec<f64> = (0..24).map(|i| 1.3f64.powi(i)).collect();
+        let exact: Vec<f64> = taus.iter().map(|&t| post_timeline(k, g, t)).collect();
+        let peak = exact.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        for (&t, &e) in taus.iter().zip(&exact) {
+            let got = dot(&inv.fit_timeline(k, t), &v);
+            assert!(
+                (got - e).abs() <= TIMELINE_TOLERANCE * peak,
+                "{what}, k = {k}, τ* = {t}: {got} vs closed form {e}"
+            );
+        }
+    }
+}
+
+/// An impulse at τ0 (W(σ) = e^{−στ0}) inverts to F_k(τ0) and Φ_k(τ0, ·).
+#[test]
+fn impulse_inverts_to_its_closed_form() {
+    let h = 256;
+    let gammas = default_gammas(64, h);
+    for tau0 in [1usize, 4, 25, 100] {
+        let mut g = vec![0.0; h];
+        g[tau0 - 1] = 1.0;
+        check_timeline(
+            &gammas,
+            h,
+            &g,
+            &[1, 3, 5, 10],
+            &format!("impulse at {tau0}"),
+        );
+        // The timeline is the impulse response of paper eq. 9.
+        let inv = Inverter::new(&gammas, h, DEFAULT_FIT).unwrap();
+        let v = samples(&gammas, &g);
+        let got = dot(&inv.fit_timeline(10, 20.0), &v);
+        let want = impulse_response(10, tau0 as f64, 20.0);
+        assert!((got - want).abs() < 1e-4, "{got} vs {want}");
+    }
+}
+
+/// A sum of impulses of mixed sign inverts to the sum of their closed forms.
+#[test]
+fn sum_of_impulses_inverts() {
+    let h = 256;
+    let gammas = default_gammas(64, h);
+    let mut g = vec![0.0; h];
+    for (tau, a) in [(2usize, 1.0), (9, -0.5), (30, 2.0), (77, 1.5), (200, -1.0)] {
+        g[tau - 1] = a;
+    }
+    check_timeline(&gammas, h, &g, &[1, 3, 5, 10], "sum of impulses");
+}
+
+/// A smooth timeline (a gamma bump with a slowly decaying tail) inverts.
+#[test]
+fn smooth_timeline_inverts() {
+    let h = 1024;
+    let gammas = default_gammas(64, h);
+    let g: Vec<f64> = (1..=h)
+        .map(|t| {
+            let x = t as f64 / 20.0;
+            x * (-x).exp() - 0.01 * (-(t as f64) / 80.0).exp()
+        })
+        .collect();
+    check_timeline(&gammas, h, &g, &[3, 10], "smooth timeline");
+}
+
+fn read(path: &str) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Libraries built from exact samples meet the targets (k ≤ 10): fig5
+/// and the slippery gridworld.
+#[test]
+fn laplace_only_libraries_meet_the_targets() {
+    for path in ["policies/fig5.mdp.json", "tests/data/slippery.mdp.json"] {
+        let opts = FidelityOptions {
+            ks: vec![3, 5, 10],
+            noise: vec![0.0],
+            online_post: false,
+            ..FidelityOptions::default()
+        };
+        let report = fidelity(&read(path), "x", &opts).unwrap();
+        assert_eq!(report.rows.len(), 3);
+        for row in &report.rows {
+            assert!(
+                row.value_error <= TARGET_VALUE_ERROR,
+                "{path}: k = {}: {}",
+                row.k,
+                row.value_error
+            );
+            assert!(
+                row.agreement >= TARGET_AGREEMENT,
+                "{path}: k = {}: {}",
+                row.k,
+                row.agreement
+            );
+            assert!(row.max_k >= 10, "{path}: max_k {}", row.max_k);
+        }
+    }
+}
+
+fn fig5_laplace() -> (Library, Library) {
+    let opts = BuildOptions {
+        horizon: 256,
+        ..BuildOptions::default()
+    };
+    let exact = build(&read("policies/fig5.mdp.json"), "fig5", &opts, &|_, _| {}).unwrap();
+    let lap = twin(&exact, 0.0, 0).unwrap();
+    (exact, lap)
+}
+
+/// The library API answers a Laplace-only library like an exact one:
+/// decisions agree at the start for horizons (paper Fig. 5 at k = 10), the
+/// timeline follows the exact Post-k timeline.
+#[test]
+fn library_api_serves_laplace_only() {
+    let (exact, lap) = fig5_laplace();
+    assert!(!lap.is_exact());
+    let start = lap.state_by_label("0,0").unwrap();
+    for steps in [3.0, 5.0, 12.0, 20.0, 30.0, 45.0] {
+        let d = Discount::Horizon {
+            steps,
+            deadline: None,
+        };
+        let we = exact.weights(&d, Order::Post(10)).unwrap();
+        let wl = lap.weights(&d, Order::Post(10)).unwrap();
+        assert_eq!(wl.len(), lap.gammas.len());
+        let de = exact.decide(start, Order::Post(10), &we, None);
+        let dl = lap.decide(start, Order::Post(10), &wl, None);
+        assert_eq!(de.chosen, dl.chosen, "horizon {steps}");
+        for ((_, a), (_, b)) in de.values.iter().zip(&dl.values) {
+            assert!((a - b).abs() < 1e-4, "horizon {steps}: {a} vs {b}");
+        }
+    }
+    let taus: Vec<f64> = (0..16).map(|i| 256f64.powf(i as f64 / 15.0)).collect();
+    let te = exact.post_timeline(start, 4, 10, &taus).unwrap();
+    let tl = lap.post_timeline(start, 4, 10, &taus).unwrap();
+    for (a, b) in te.iter().zip(&tl) {
+        assert!((a - b).abs() < 1e-3, "{a} vs {b}");
+    }
+}
+
+/// k above max_k is refused (value and timeline), as is "exact"; exact
+/// libraries answer k up to 1000.
+#[test]
+fn max_k_refusals() {
+    let (exact, lap) = fig5_laplace();
+    assert_eq!(exact.max_k(), 1000);
+    let max_k = lap.max_k();
+    assert!((10..1000).contains(&max_k), "{max_k}");
+    let d = Discount::Horizon {
+        steps: 20.0,
+        deadline: None,
+    };
+    assert!(lap.weights(&d, Order::Post(max_k)).is_ok());
+    let e = lap.weights(&d, Order::Post(max_k + 1)).unwrap_err();
+    assert_eq!(e.path, "k");
+    assert!(e.message.contains("max_k"), "{e}");
+    assert!(lap.post_timeline(0, 0, max_k + 1, &[5.0]).is_err());
+    assert!(lap.check_order(Order::Exact).is_err());
+    assert!(exact.weights(&d, Order::Post(1000)).is_ok());
+    // Noisier samples answer fewer orders.
+    let noisy = twin(&exact, 1e-4, 1).unwrap();
+    assert!(noisy.max_k() < max_k, "{} vs {max_k}", noisy.max_k());
+    assert!(noisy.weights(&d, Order::Post(30)).is_err());
+}
+
+/// An irregular grid (random σ, log-uniform over the default range) inverts
+/// as well as the regular one.
+#[test]
+fn irregular_grid() {
+    let h = 256;
+    let mut rng = SplitMix64(7);
+    let (lo, hi) = ((1.0 / (4.0 * h as f64)).ln(), 4f64.ln());
+    let mut sigmas: Vec<f64> = (0..64)
+        .map(|_| (lo + (hi - lo) * rng.uniform()).exp())
+        .collect();
+    sigmas.sort_by(|a, b| b.total_cmp(a));
+    sigmas.dedup();
+    let gammas: Vec<f64> = sigmas.iter().map(|s| (-s).exp()).collect();
+    let mut g = vec![0.0; h];
+    for (tau, a) in [(3usize, 1.0), (17, 2.0), (60, -1.0)] {
+        g[tau - 1] = a;
+    }
+    check_timeline(&gammas, h, &g, &[3, 10], "irregular grid");
+    let inv = Inverter::new(&gammas, h, DEFAULT_FIT).unwrap();
+    assert!(inv.max_k(1000) >= 10);
+}
+
+/// Grids of 8 and 512 factors are accepted (8 over the default range
+/// answers no k within the target, and says so; 512 answers as many as 64);
+/// 7 and 513 are refused. On every grid the error stays within the bound
+/// the grid reports for itself.
+#[test]
+fn smallest_and_largest_grids() {
+    let h = 1024;
+    let small_grid = default_gammas(MIN_GRID, h);
+    let small = Inverter::new(&small_grid, h, DEFAULT_FIT).unwrap();
+    let large = Inverter::new(&default_gammas(MAX_GRID, h), h, DEFAULT_FIT).unwrap();
+    let usual = Inverter::new(&default_gammas(64, h), h, DEFAULT_FIT).unwrap();
+    let (ks, kl, ku) = (small.max_k(1000), large.max_k(1000), usual.max_k(1000));
+    assert!(ks < ku, "8 factors: {ks}, 64: {ku}");
+    assert!(kl >= ku, "512 factors: {kl}, 64: {ku}");
+    let mut g = vec![0.0; h];
+    g[24] = 1.0;
+    check_timeline(&default_gammas(MAX_GRID, h), h, &g, &[3, 10], "512 factors");
+    // The self-reported bound holds on the small grid.
+    let v = samples(&small_grid, &g);
+    for k in [1, 3, 10] {
+        let bound = small.worst_bound(k);
+        for steps in [2.0, 10.0, 25.0, 40.0, 300.0] {
+            let d = Discount::Horizon {
+                steps,
+                deadline: None,
+            };
+            let f = weights(&d, Order::Post(k), h);
+            let err = (dot(&small.fit(k, &f), &v) - f[24]).abs();
+            assert!(err <= bound, "k = {k}, T = {steps}: {err} > {bound}");
+        }
+    }
+    for m in [MIN_GRID - 1, MAX_GRID + 1] {
+        let e = Inverter::new(&default_gammas(m, h), h, DEFAULT_FIT).unwrap_err();
+        assert!(e.message.contains("discount factors"), "{e}");
+    }
+}
