@@ -26,7 +26,7 @@ enum Command {
     Build {
         /// The MDP file (JSON).
         mdp: PathBuf,
-        /// Where to write the library (`.json`).
+        /// Where to write the library (`.json`, or `.safetensors`).
         #[arg(short, long)]
         output: PathBuf,
         /// Policies: goals | optimal:γ,… | explicit [default: goals for a
@@ -183,7 +183,7 @@ fn run_build(
         .map_err(|e| Failure::Other(format!("{}: cannot create: {e}", output.display())))?;
     let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
     library
-        .write_json(&mut w)
+        .write_for_path(output, &mut w)
         .and_then(|()| std::io::Write::flush(&mut w))
         .map_err(|e| Failure::Other(format!("{}: cannot write: {e}", output.display())))?;
     if started.elapsed() >= quiet_for {

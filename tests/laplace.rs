@@ -301,3 +301,74 @@ fn smallest_and_largest_grids() {
         assert!(e.message.contains("discount factors"), "{e}");
     }
 }
+
+fn safetensors_bytes(lib: &Library) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    lib.write_safetensors(&mut bytes).unwrap();
+    bytes
+}
+
+/// Exact and Laplace-only libraries, with a stochastic policy, round-trip
+/// through safetensors, chosen by extension on load and on build's `-o`.
+#[test]
+fn safetensors_round_trip() {
+    let (exact, lap) = fig5_laplace();
+    let mut doc: Value = serde_json::to_value(&exact).unwrap();
+    doc["policies"][1]["actions"][3] = serde_json::json!({"1": 0.25, "3": 0.75});
+    let exact = Library::from_json_slice(doc.to_string().as_bytes(), "s.json").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    for lib in [exact, lap] {
+        let path = dir.path().join("lib.safetensors");
+        let file = std::fs::File::create(&path).unwrap();
+        lib.write_for_path(&path, file).unwrap();
+        let back = Library::load(&path).unwrap();
+        assert_eq!(back, lib);
+        assert_eq!(back.max_k(), lib.max_k());
+    }
+}
+
+/// Broken safetensors files are refused with the file's name and the problem.
+#[test]
+fn safetensors_refuses_broken_files() {
+    let (_, lap) = fig5_laplace();
+    let good = safetensors_bytes(&lap);
+    let header_len = u64::from_le_bytes(good[..8].try_into().unwrap()) as usize;
+    let header: Value = serde_json::from_slice(&good[8..8 + header_len]).unwrap();
+    let data = &good[8 + header_len..];
+    let rebuild = |h: &Value| {
+        let text = h.to_string().into_bytes();
+        let mut out = (text.len() as u64).to_le_bytes().to_vec();
+        out.extend_from_slice(&text);
+        out.extend_from_slice(data);
+        out
+    };
+    let mut overlap = header.clone();
+    overlap["values"]["data_offsets"] = header["gammas"]["data_offsets"].clone();
+    overlap["values"]["shape"] = serde_json::json!([1, 1, 64]);
+    let mut out_of_range = header.clone();
+    out_of_range["actions"]["data_offsets"][1] = serde_json::json!(data.len() + 8);
+    let mut dtype = header.clone();
+    dtype["gammas"]["dtype"] = serde_json::json!("F32");
+    dtype["gammas"]["shape"] = serde_json::json!([128]);
+    let mut shape = header.clone();
+    shape["actions"]["shape"] = serde_json::json!([150, 5]);
+    let mut short = good.clone();
+    short.truncate(40);
+    let cases: Vec<(Vec<u8>, &str)> = vec![
+        (b"{}".to_vec(), "shorter than"),
+        (short, "exceeds the file"),
+        (
+            rebuild(&Value::String("x".into())),
+            "bad safetensors header",
+        ),
+        (rebuild(&overlap), "overlap"),
+        (rebuild(&out_of_range), "outside the data"),
+        (rebuild(&dtype), "dtype F32"),
+        (rebuild(&shape), "shape [150, 5]"),
+    ];
+    for (bytes, needle) in cases {
+        let e = Library::from_safetensors_slice(&bytes, "bad.safetensors").unwrap_err();
+        assert_eq!(e.source, "bad.safetensors");
+        assert!(e.problem.contains(needle), "{needle}: {e}");
+    }
+}

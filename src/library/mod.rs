@@ -4,8 +4,10 @@
 
 mod file;
 mod flat;
+mod safetensors;
 
 pub use flat::{Flat3, Nested};
+pub use safetensors::F32_PRECISION;
 
 use crate::maths::discount::{Discount, Order, MAX_K};
 use crate::maths::inversion::{Inverter, DEFAULT_FIT};
@@ -197,7 +199,7 @@ impl Library {
     }
 
     /// Loads and validates a library file. The encoding is chosen by the
-    /// extension: `.json` (any other extension is read as JSON too).
+    /// extension: `.safetensors`, else JSON.
     ///
     /// # Errors
     /// The file's name and the first problem.
@@ -207,7 +209,24 @@ impl Library {
             source: source.clone(),
             problem: format!("cannot read: {e}"),
         })?;
-        Library::from_json_slice(&bytes, &source)
+        if is_safetensors(path) {
+            Library::from_safetensors_slice(&bytes, &source)
+        } else {
+            Library::from_json_slice(&bytes, &source)
+        }
+    }
+
+    /// Writes the library in the encoding `path`'s extension names
+    /// (`.safetensors`, else JSON) to `w`.
+    ///
+    /// # Errors
+    /// Those of the writer.
+    pub fn write_for_path<W: Write>(&self, path: &Path, w: W) -> std::io::Result<()> {
+        if is_safetensors(path) {
+            self.write_safetensors(w)
+        } else {
+            self.write_json(w)
+        }
     }
 
     /// Parses and validates a library from JSON bytes; `source` names it in errors.
@@ -727,6 +746,12 @@ impl Library {
         let start = (policy * n + state) * h;
         t.g.get(start..start + h)
     }
+}
+
+/// Whether `path` names a safetensors file (by its extension).
+pub fn is_safetensors(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("safetensors"))
 }
 
 /// The reference library's file, compiled in.

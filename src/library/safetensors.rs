@@ -1,0 +1,471 @@
+//! The safetensors encoding of `fechner.library/v1` (contract §5), written
+//! and read by hand: 8 bytes of little-endian header length, a JSON header
+//! naming each tensor's dtype, shape and byte range, then the raw
+//! little-endian data.
+//!
+//! Tensors: `gammas` [m] F64; `values` [p, n, m] F32 or F64; optional
+//! `timelines` [p, n, H] F32 or F64; `actions` [p, n] I32 (−1 where none,
+//! the most probable action of a stochastic policy); optional
+//! `action_probs` [p, n, A] F32 (rows of a policy's distribution; where a
+//! row has more than one non-zero entry the policy is stochastic there).
+//! `__metadata__` holds one key, `fechner`, a JSON string: the library
+//! document without its arrays (format, name, description, states,
+//! actions, policies as `[{"name"}]`, defaults, model, and `timelines:
+//! {"horizon": H}` is implied by the tensor's shape).
+
+use super::file::{RawDefaults, RawLibrary, RawPolicy, RawTimelines};
+use super::flat::Flat3;
+use super::Library;
+use crate::maths::policy::Action;
+use serde::Deserialize;
+use serde_json::{json, Map, Value};
+use std::io::Write;
+
+/// Largest header accepted (the metadata holds the model: allow 100 MiB).
+const MAX_HEADER: u64 = 100 << 20;
+
+/// Relative precision stated for values read as F32 when the file states
+/// none: f32 rounding is 6e-8 relative.
+pub const F32_PRECISION: f64 = 1e-7;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Meta {
+    format: String,
+    #[serde(default)]
+    name: Option<String>,
+    #[serde(default)]
+    description: Option<String>,
+    states: Vec<String>,
+    actions: Vec<String>,
+    policies: Vec<MetaPolicy>,
+    #[serde(default)]
+    model: Option<Value>,
+    #[serde(default)]
+    defaults: Option<RawDefaults>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum MetaPolicy {
+    Name(String),
+    Object { name: String },
+}
+
+impl MetaPolicy {
+    fn name(self) -> String {
+        match self {
+            MetaPolicy::Name(n) | MetaPolicy::Object { name: n } => n,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Dtype {
+    F64,
+    F32,
+    I32,
+}
+
+impl Dtype {
+    fn size(self) -> usize {
+        match self {
+            Dtype::F64 => 8,
+            Dtype::F32 | Dtype::I32 => 4,
+        }
+    }
+    fn name(self) -> &'static str {
+        match self {
+            Dtype::F64 => "F64",
+            Dtype::F32 => "F32",
+            Dtype::I32 => "I32",
+        }
+    }
+}
+
+struct Tensor<'a> {
+    dtype: Dtype,
+    shape: Vec<usize>,
+    bytes: &'a [u8],
+}
+
+impl Tensor<'_> {
+    fn floats(&self) -> Vec<f64> {
+        match self.dtype {
+            Dtype::F64 => self
+                .bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+                .collect(),
+            Dtype::F32 => self
+                .bytes
+                .chunks_exact(4)
+                .map(|c| f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]])))
+                .collect(),
+            Dtype::I32 => self
+                .bytes
+                .chunks_exact(4)
+                .map(|c| f64::from(i32::from_le_bytes([c[0], c[1], c[2], c[3]])))
+                .collect(),
+        }
+    }
+    fn ints(&self) -> Vec<i32> {
+        self.bytes
+            .chunks_exact(4)
+            .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
+    }
+}
+
+/// Tensors by name, in header order.
+type Named<'a> = Vec<(String, Tensor<'a>)>;
+
+/// Parses the header and slices every tensor, checking dtypes, shapes
+/// against sizes, and byte ranges (inside the data, not overlapping).
+fn parse(bytes: &[u8]) -> Result<(Map<String, Value>, Named<'_>), String> {
+    let len_bytes: [u8; 8] = bytes
+        .get(..8)
+        .and_then(|b| b.try_into().ok())
+        .ok_or("not a safetensors file: shorter than its 8-byte header length")?;
+    let header_len = u64::from_le_bytes(len_bytes);
+    if header_len > MAX_HEADER || header_len > (bytes.len() - 8) as u64 {
+        return Err(format!(
+            "not a safetensors file: header length {header_len} exceeds the file ({} bytes)",
+            bytes.len()
+        ));
+    }
+    let header_end = 8 + header_len as usize;
+    let header: Map<String, Value> = serde_json::from_slice(&bytes[8..header_end])
+        .map_err(|e| format!("bad safetensors header: {e}"))?;
+    let data = &bytes[header_end..];
+    let mut metadata = Map::new();
+    let mut tensors = Vec::new();
+    let mut ranges: Vec<(usize, usize, String)> = Vec::new();
+    for (name, entry) in header {
+        if name == "__metadata__" {
+            metadata = entry
+                .as_object()
+                .cloned()
+                .ok_or("bad safetensors header: __metadata__ must be an object")?;
+            continue;
+        }
+        let fail = |what: &str| format!("tensor {name:?}: {what}");
+        let dtype = match entry.get("dtype").and_then(Value::as_str) {
+            Some("F64") => Dtype::F64,
+            Some("F32") => Dtype::F32,
+            Some("I32") => Dtype::I32,
+            Some(other) => return Err(fail(&format!("unsupported dtype {other:?}"))),
+            None => return Err(fail("missing dtype")),
+        };
+        let shape: Vec<usize> = entry
+            .get("shape")
+            .and_then(Value::as_array)
+            .ok_or_else(|| fail("missing shape"))?
+            .iter()
+            .map(|d| d.as_u64().and_then(|d| usize::try_from(d).ok()))
+            .collect::<Option<_>>()
+            .ok_or_else(|| fail("shape must be a list of non-negative integers"))?;
+        let offsets: Vec<usize> = entry
+            .get("data_offsets")
+            .and_then(Value::as_array)
+            .filter(|o| o.len() == 2)
+            .ok_or_else(|| fail("data_offsets must be [begin, end]"))?
+            .iter()
+            .map(|d| d.as_u64().and_then(|d| usize::try_from(d).ok()))
+            .collect::<Option<_>>()
+            .ok_or_else(|| fail("data_offsets must be non-negative integers"))?;
+        let (begin, end) = (offsets[0], offsets[1]);
+        if begin > end || end > data.len() {
+            return Err(fail(&format!(
+                "data_offsets [{begin}, {end}] fall outside the data ({} bytes)",
+                data.len()
+            )));
+        }
+        let count = shape
+            .iter()
+            .try_fold(1usize, |a, &d| a.checked_mul(d))
+            .and_then(|c| c.checked_mul(dtype.size()));
+        if count != Some(end - begin) {
+            return Err(fail(&format!(
+                "{} bytes for shape {shape:?} of {}",
+                end - begin,
+                dtype.name()
+            )));
+        }
+        ranges.push((begin, end, name.clone()));
+        tensors.push((
+            name,
+            Tensor {
+                dtype,
+                shape,
+                bytes: &data[begin..end],
+            },
+        ));
+    }
+    ranges.sort();
+    for w in ranges.windows(2) {
+        if w[1].0 < w[0].1 {
+            return Err(format!("tensors {:?} and {:?} overlap", w[0].2, w[1].2));
+        }
+    }
+    Ok((metadata, tensors))
+}
+
+fn take<'a>(tensors: &mut Vec<(String, Tensor<'a>)>, name: &str) -> Option<Tensor<'a>> {
+    let i = tensors.iter().position(|(n, _)| n == name)?;
+    Some(tensors.swap_remove(i).1)
+}
+
+fn expect(t: &Tensor, name: &str, dtypes: &[Dtype], shape: &[usize]) -> Result<(), String> {
+    if !dtypes.contains(&t.dtype) {
+        let names: Vec<&str> = dtypes.iter().map(|d| d.name()).collect();
+        return Err(format!(
+            "tensor {name:?}: dtype {} where {} is expected",
+            t.dtype.name(),
+            names.join(" or ")
+        ));
+    }
+    if t.shape != shape {
+        return Err(format!(
+            "tensor {name:?}: shape {:?} where {shape:?} is expected",
+            t.shape
+        ));
+    }
+    Ok(())
+}
+
+impl Library {
+    /// Parses and validates a library from safetensors bytes; `source` names
+    /// it in errors.
+    ///
+    /// # Errors
+    /// The source's name and the first problem (bad header, overlapping or
+    /// out-of-range offsets, wrong dtype or shape, or any problem of the
+    /// library itself).
+    pub fn from_safetensors_slice(
+        bytes: &[u8],
+        source: &str,
+    ) -> Result<Library, super::LibraryError> {
+        let fail = |problem: String| super::LibraryError {
+            source: source.to_string(),
+            problem,
+        };
+        let (metadata, mut tensors) = parse(bytes).map_err(fail)?;
+        let meta_text = metadata
+            .get("fechner")
+            .and_then(Value::as_str)
+            .ok_or_else(|| {
+                fail("__metadata__ has no \"fechner\" document (a JSON string)".into())
+            })?;
+        let mut de = serde_json::Deserializer::from_str(meta_text);
+        let meta: Meta = serde_path_to_error::deserialize(&mut de)
+            .map_err(|e| fail(format!("__metadata__.fechner: {}: {}", e.path(), e.inner())))?;
+        let (p, n, a) = (meta.policies.len(), meta.states.len(), meta.actions.len());
+
+        let gammas_t =
+            take(&mut tensors, "gammas").ok_or_else(|| fail("no tensor \"gammas\"".into()))?;
+        let m = gammas_t.shape.first().copied().unwrap_or(0);
+        expect(&gammas_t, "gammas", &[Dtype::F64], &[m]).map_err(fail)?;
+        let values_t =
+            take(&mut tensors, "values").ok_or_else(|| fail("no tensor \"values\"".into()))?;
+        expect(&values_t, "values", &[Dtype::F32, Dtype::F64], &[p, n, m]).map_err(fail)?;
+        let actions_t =
+            take(&mut tensors, "actions").ok_or_else(|| fail("no tensor \"actions\"".into()))?;
+        expect(&actions_t, "actions", &[Dtype::I32], &[p, n]).map_err(fail)?;
+        let timelines_t = take(&mut tensors, "timelines");
+        let h = timelines_t
+            .as_ref()
+            .and_then(|t| t.shape.get(2).copied())
+            .unwrap_or(0);
+        if let Some(t) = &timelines_t {
+            expect(t, "timelines", &[Dtype::F32, Dtype::F64], &[p, n, h]).map_err(fail)?;
+        }
+        let probs_t = take(&mut tensors, "action_probs");
+        if let Some(t) = &probs_t {
+            expect(t, "action_probs", &[Dtype::F32], &[p, n, a]).map_err(fail)?;
+        }
+        if let Some((name, _)) = tensors.first() {
+            return Err(fail(format!("unknown tensor {name:?}")));
+        }
+        let values = values_t.floats();
+        let finite = |xs: &[f64], what: &str| {
+            if xs.iter().all(|x| x.is_finite()) {
+                Ok(())
+            } else {
+                Err(fail(format!("tensor {what:?}: numbers must be finite")))
+            }
+        };
+        finite(&values, "values")?;
+        let gammas = gammas_t.floats();
+        finite(&gammas, "gammas")?;
+        let actions = actions_t.ints();
+        let probs = probs_t.map(|t| t.floats());
+        let policies = meta
+            .policies
+            .into_iter()
+            .enumerate()
+            .map(|(i, mp)| RawPolicy {
+                name: mp.name(),
+                actions: (0..n)
+                    .map(|s| {
+                        let row = probs
+                            .as_ref()
+                            .map(|pr| &pr[(i * n + s) * a..(i * n + s + 1) * a]);
+                        match row {
+                            Some(row) if row.iter().filter(|&&x| x != 0.0).count() > 1 => {
+                                let o: Map<String, Value> = row
+                                    .iter()
+                                    .enumerate()
+                                    .filter(|(_, &x)| x != 0.0)
+                                    .map(|(j, &x)| (j.to_string(), json!(x)))
+                                    .collect();
+                                Value::Object(o)
+                            }
+                            _ => match actions[i * n + s] {
+                                x if x < 0 => Value::Null,
+                                x => json!(x),
+                            },
+                        }
+                    })
+                    .collect(),
+            })
+            .collect();
+        let timelines = match timelines_t {
+            Some(t) => {
+                let g = t.floats();
+                finite(&g, "timelines")?;
+                Some(RawTimelines {
+                    horizon: h,
+                    g: Flat3 {
+                        dims: [p, n, h],
+                        data: g,
+                    },
+                })
+            }
+            None => None,
+        };
+        let mut defaults = meta.defaults;
+        if values_t.dtype == Dtype::F32 {
+            let d = defaults.get_or_insert(RawDefaults {
+                k: None,
+                horizon: None,
+                precision: None,
+            });
+            d.precision.get_or_insert(F32_PRECISION);
+        }
+        let raw = RawLibrary {
+            format: meta.format,
+            name: meta.name,
+            description: meta.description,
+            states: meta.states,
+            actions: meta.actions,
+            policies,
+            gammas,
+            values: Flat3 {
+                dims: [p, n, m],
+                data: values,
+            },
+            timelines,
+            model: meta.model,
+            defaults,
+        };
+        Library::from_raw(raw).map_err(|e| fail(e.to_string()))
+    }
+
+    /// Writes the library as safetensors (values and timelines in F64).
+    ///
+    /// # Errors
+    /// Those of the writer.
+    pub fn write_safetensors<W: Write>(&self, mut w: W) -> std::io::Result<()> {
+        let (p, n, m, a) = (
+            self.policies.len(),
+            self.n_states(),
+            self.gammas.len(),
+            self.actions.len(),
+        );
+        let mut doc = serde_json::to_value(self).map_err(std::io::Error::other)?;
+        if let Some(o) = doc.as_object_mut() {
+            for key in ["gammas", "values", "timelines"] {
+                o.remove(key);
+            }
+            o.insert(
+                "policies".into(),
+                Value::Array(
+                    self.policies
+                        .iter()
+                        .map(|pol| json!({"name": pol.name}))
+                        .collect(),
+                ),
+            );
+        }
+        let stochastic = self.policies.iter().any(|pol| {
+            pol.actions
+                .iter()
+                .any(|x| matches!(x, Action::Stochastic(_)))
+        });
+
+        let mut blobs: Vec<(&str, &str, Vec<usize>, Vec<u8>)> = Vec::new();
+        blobs.push(("gammas", "F64", vec![m], f64_bytes(&self.gammas)));
+        blobs.push(("values", "F64", vec![p, n, m], f64_bytes(&self.values)));
+        if let Some(t) = &self.timelines {
+            blobs.push(("timelines", "F64", vec![p, n, t.horizon], f64_bytes(&t.g)));
+        }
+        let actions: Vec<u8> = self
+            .policies
+            .iter()
+            .flat_map(|pol| pol.actions.iter())
+            .flat_map(|x| {
+                x.most_probable()
+                    .and_then(|i| i32::try_from(i).ok())
+                    .unwrap_or(-1)
+                    .to_le_bytes()
+            })
+            .collect();
+        blobs.push(("actions", "I32", vec![p, n], actions));
+        if stochastic {
+            let mut probs = vec![0f32; p * n * a];
+            for (i, pol) in self.policies.iter().enumerate() {
+                for (s, x) in pol.actions.iter().enumerate() {
+                    let row = &mut probs[(i * n + s) * a..(i * n + s + 1) * a];
+                    match x {
+                        Action::None => {}
+                        Action::Det(j) => row[*j] = 1.0,
+                        Action::Stochastic(d) => {
+                            for &(j, pr) in d {
+                                row[j] = pr as f32;
+                            }
+                        }
+                    }
+                }
+            }
+            let bytes = probs.iter().flat_map(|x| x.to_le_bytes()).collect();
+            blobs.push(("action_probs", "F32", vec![p, n, a], bytes));
+        }
+
+        let mut header = Map::new();
+        header.insert("__metadata__".into(), json!({"fechner": doc.to_string()}));
+        let mut offset = 0usize;
+        for (name, dtype, shape, bytes) in &blobs {
+            header.insert(
+                (*name).into(),
+                json!({"dtype": dtype, "shape": shape, "data_offsets": [offset, offset + bytes.len()]}),
+            );
+            offset += bytes.len();
+        }
+        let mut text = Value::Object(header).to_string().into_bytes();
+        // Pad with spaces so that the data starts 8-byte aligned.
+        while text.len() % 8 != 0 {
+            text.push(b' ');
+        }
+        w.write_all(&(text.len() as u64).to_le_bytes())?;
+        w.write_all(&text)?;
+        for (_, _, _, bytes) in &blobs {
+            w.write_all(bytes)?;
+        }
+        Ok(())
+    }
+}
+
+fn f64_bytes(xs: &[f64]) -> Vec<u8> {
+    xs.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
