@@ -232,6 +232,53 @@ pub fn twin(exact: &Library, epsilon: f64, seed: u64) -> Result<Library, InputEr
     }
 }
 
+/// The default specs of [`FidelityOptions`]: horizons 1..60 and hyperbolic rates.
+pub fn default_specs() -> Vec<Discount> {
+    let o = FidelityOptions::default();
+    o.horizons
+        .iter()
+        .map(|&t| Discount::Horizon {
+            steps: f64::from(t),
+            deadline: None,
+        })
+        .chain(o.rates.iter().map(|&rate| Discount::Hyperbolic {
+            rate,
+            power: 1.0,
+            deadline: None,
+        }))
+        .collect()
+}
+
+/// (largest value error / M, decision agreement) of any Laplace-only `lib`
+/// (e.g. a learnt one) against an `exact` library of the same MDP and γ
+/// grid, at order k over `specs`, whatever the library's max_k.
+pub fn compare_libraries(exact: &Library, lib: &Library, k: u32, specs: &[Discount]) -> (f64, f64) {
+    let (n, p, h) = (exact.n_states(), exact.policies.len(), exact.horizon);
+    let mass = (0..p)
+        .flat_map(|pi| (0..n).map(move |s| (s, pi)))
+        .filter_map(|(s, pi)| exact.exact_timeline(s, pi))
+        .map(|g| g.iter().map(|x| x.abs()).sum::<f64>())
+        .fold(0.0f64, f64::max);
+    let Some(inv) = lib.inverter() else {
+        return (f64::INFINITY, 0.0);
+    };
+    let w: Vec<Vec<f64>> = specs
+        .iter()
+        .map(|d| weights(d, Order::Post(k), h))
+        .collect();
+    let ev: Vec<Vec<f64>> = w
+        .iter()
+        .map(|w| {
+            (0..n)
+                .flat_map(|s| (0..p).map(move |pi| (s, pi)))
+                .map(|(s, pi)| exact.value(s, pi, w))
+                .collect()
+        })
+        .collect();
+    let c: Vec<Vec<f64>> = w.iter().map(|w| inv.fit(k, w)).collect();
+    compare(exact, lib, &ev, &c, mass)
+}
+
 /// (largest value error / M, decision agreement) of the Laplace-only `lib`
 /// with per-spec coefficient vectors against the exact values
 /// (`exact_values[spec][s · p + policy]`).

@@ -21,11 +21,13 @@
 //! - [`library`]: the `fechner.library/v1` file format: read, validate, write.
 //! - [`build`]: MDP file to library (what `fechner build` runs).
 //! - [`server`]: the HTTP/JSON decision service (`fechner serve`).
+//! - [`learn`]: TD(0) over a whole γ grid at once, to a Laplace-only library (`fechner learn`).
 //! - [`fidelity`]: a Laplace-only library against the exact one (`fechner fidelity`).
 #![warn(missing_docs)]
 
 pub mod build;
 pub mod fidelity;
+pub mod learn;
 pub mod library;
 pub mod maths;
 pub mod server;

@@ -1,4 +1,4 @@
-//! The `fechner` command line: `build`, `serve`, `decide`, `fidelity`. It parses flags and
+//! The `fechner` command line: `build`, `serve`, `decide`, `fidelity`, `learn`. It parses flags and
 //! calls the library; errors go to stderr with exit status 2 (input) or 1
 //! (anything else).
 
@@ -76,6 +76,37 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Learn a Laplace-only library by TD(0) over the whole γ grid at once,
+    /// from episodes sampled on the MDP or from logged transitions.
+    Learn {
+        /// The MDP file (JSON): states, actions, policies, and the model
+        /// episodes are sampled on.
+        mdp: PathBuf,
+        /// Where to write the library (`.json` or `.safetensors`).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Policies: goals | optimal:γ,… | explicit.
+        #[arg(long)]
+        policies: Option<String>,
+        /// Episodes per policy.
+        #[arg(long, default_value_t = 1000)]
+        episodes: usize,
+        /// Seed of the sampling.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Number of discount factors.
+        #[arg(long, default_value_t = DEFAULT_GAMMAS)]
+        gammas: usize,
+        /// Timeline range H of the library.
+        #[arg(long, default_value_t = DEFAULT_HORIZON)]
+        horizon: usize,
+        /// Learn from logged transitions (JSON lines {"s","a","r","s2","done"}) instead.
+        #[arg(long, requires = "policy")]
+        transitions: Option<PathBuf>,
+        /// The policy the logged transitions follow.
+        #[arg(long)]
+        policy: Option<String>,
+    },
 }
 
 /// A failure and its exit status.
@@ -119,6 +150,29 @@ fn main() -> ExitCode {
             horizon,
             seed,
         } => run_fidelity(&mdp, gammas, horizon, seed),
+        Command::Learn {
+            mdp,
+            output,
+            policies,
+            episodes,
+            seed,
+            gammas,
+            horizon,
+            transitions,
+            policy,
+        } => run_learn(
+            &mdp,
+            &output,
+            policies.as_deref(),
+            fechner::learn::LearnOptions {
+                episodes,
+                seed,
+                gammas,
+                horizon,
+                ..Default::default()
+            },
+            transitions.as_deref().zip(policy.as_deref()),
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -241,4 +295,37 @@ fn run_fidelity(mdp: &Path, gammas: usize, horizon: usize, seed: u64) -> Result<
         .map_err(|e| Failure::Input(format!("{}: {e}", mdp.display())))?;
     print!("{}", fechner::fidelity::markdown(&report));
     Ok(())
+}
+
+fn run_learn(
+    mdp: &Path,
+    output: &Path,
+    policies: Option<&str>,
+    mut opts: fechner::learn::LearnOptions,
+    transitions: Option<(&Path, &str)>,
+) -> Result<(), Failure> {
+    let input = |e: fechner::maths::InputError| Failure::Input(e.to_string());
+    opts.policies = policies.map(PolicySpec::parse).transpose().map_err(input)?;
+    let doc = read_json(mdp)?;
+    let stem = mdp
+        .file_stem()
+        .map(|s| s.to_string_lossy().trim_end_matches(".mdp").to_string())
+        .unwrap_or_default();
+    let library = match transitions {
+        None => fechner::learn::learn_from_mdp(&doc, &stem, &opts)
+            .map_err(|e| Failure::Input(format!("{}: {e}", mdp.display())))?,
+        Some((path, policy)) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| Failure::Input(format!("{}: cannot read: {e}", path.display())))?;
+            fechner::learn::learn_from_transitions(&doc, &stem, &opts, policy, &text)
+                .map_err(|e| Failure::Input(format!("{}: {e}", path.display())))?
+        }
+    };
+    let file = std::fs::File::create(output)
+        .map_err(|e| Failure::Other(format!("{}: cannot create: {e}", output.display())))?;
+    let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+    library
+        .write_for_path(output, &mut w)
+        .and_then(|()| std::io::Write::flush(&mut w))
+        .map_err(|e| Failure::Other(format!("{}: cannot write: {e}", output.display())))
 }

@@ -372,3 +372,51 @@ fn safetensors_refuses_broken_files() {
         assert!(e.problem.contains(needle), "{needle}: {e}");
     }
 }
+
+/// TD(0) over the whole grid converges on a small MDP within a seeded,
+/// bounded run, and more episodes bring it closer.
+#[test]
+fn learning_converges_on_a_small_mdp() {
+    use fechner::fidelity::{compare_libraries, default_specs};
+    use fechner::learn::{learn_from_mdp, LearnOptions};
+    let doc = serde_json::json!({"name": "demo", "gridworld": {"map": ["S....", ".#..A", "....B"],
+        "rewards": {"A": 1.0, "B": 2.0}, "slip": 0.0, "step_reward": 0.0}});
+    let exact = build(&doc, "demo", &BuildOptions::default(), &|_, _| {}).unwrap();
+    let specs = default_specs();
+    let run = |episodes| {
+        let opts = LearnOptions {
+            episodes,
+            seed: 3,
+            ..LearnOptions::default()
+        };
+        let lib = learn_from_mdp(&doc, "demo", &opts).unwrap();
+        assert!(!lib.is_exact());
+        compare_libraries(&exact, &lib, 1, &specs)
+    };
+    let (e_few, _) = run(50);
+    let (e_many, agreement) = run(20_000);
+    assert!(e_many < e_few, "{e_many} vs {e_few}");
+    assert!(e_many < 0.02, "{e_many}");
+    assert!(agreement >= 0.95, "{agreement}");
+}
+
+/// Logged transitions are learnt for the named policy; a bad line is
+/// refused with its number.
+#[test]
+fn learning_from_logged_transitions() {
+    use fechner::learn::{learn_from_transitions, LearnOptions};
+    let doc = serde_json::json!({"name": "line", "actions": ["go"], "start": "0",
+        "transitions": {"0": {"go": [[1.0, "1", 0.0, false]]}, "1": {"go": [[1.0, "2", 1.0, true]]}},
+        "policies": {"p": {"0": "go", "1": "go"}}});
+    let line = "{\"s\":\"0\",\"a\":\"go\",\"r\":0.0,\"s2\":\"1\",\"done\":false}\n{\"s\":\"1\",\"a\":\"go\",\"r\":1.0,\"s2\":2,\"done\":true}\n";
+    let log = line.repeat(2000);
+    let lib = learn_from_transitions(&doc, "line", &LearnOptions::default(), "p", &log).unwrap();
+    // V_γ(0) = γ for a reward one step after the next.
+    let v = lib.samples(0, 0);
+    for (g, x) in lib.gammas.iter().zip(v) {
+        assert!((x - g).abs() < 1e-2, "{g}: {x}");
+    }
+    let e = learn_from_transitions(&doc, "line", &LearnOptions::default(), "p", "{\"s\":\"9\"}")
+        .unwrap_err();
+    assert!(e.path.starts_with("line 1"), "{e}");
+}
