@@ -16,13 +16,18 @@
 //!   - [`maths::mdp`]: MDPs, gridworld and general form, parsed and validated.
 //!   - [`maths::policy`]: policies (`goals`, `optimal:γ,…`, `explicit`).
 //!   - [`maths::evaluate`]: exact timelines `g(τ)` and Laplace samples `V_γ`.
+//!   - [`maths::inversion`]: values and timelines from Laplace samples alone (fit, online Post).
 //!   - [`maths::decide`]: values of a library's policies and the decision.
 //! - [`library`]: the `fechner.library/v1` file format: read, validate, write.
 //! - [`build`]: MDP file to library (what `fechner build` runs).
 //! - [`server`]: the HTTP/JSON decision service (`fechner serve`).
+//! - [`learn`]: TD(0) over a whole γ grid at once, to a Laplace-only library (`fechner learn`).
+//! - [`fidelity`]: a Laplace-only library against the exact one (`fechner fidelity`).
 #![warn(missing_docs)]
 
 pub mod build;
+pub mod fidelity;
+pub mod learn;
 pub mod library;
 pub mod maths;
 pub mod server;

@@ -1,4 +1,4 @@
-//! The `fechner` command line: `build`, `serve`, `decide`. It parses flags and
+//! The `fechner` command line: `build`, `serve`, `decide`, `fidelity`, `learn`. It parses flags and
 //! calls the library; errors go to stderr with exit status 2 (input) or 1
 //! (anything else).
 
@@ -26,7 +26,7 @@ enum Command {
     Build {
         /// The MDP file (JSON).
         mdp: PathBuf,
-        /// Where to write the library (`.json`).
+        /// Where to write the library (`.json`, or `.safetensors`).
         #[arg(short, long)]
         output: PathBuf,
         /// Policies: goals | optimal:γ,… | explicit [default: goals for a
@@ -60,6 +60,52 @@ enum Command {
         /// Post order k (1..1000 or exact) [default: the library's].
         #[arg(long)]
         k: Option<String>,
+    },
+    /// Measure a Laplace-only library against the exact one on an MDP
+    /// (markdown table on stdout).
+    Fidelity {
+        /// The MDP file (JSON).
+        mdp: PathBuf,
+        /// Number of discount factors.
+        #[arg(long, default_value_t = DEFAULT_GAMMAS)]
+        gammas: usize,
+        /// Timeline horizon H.
+        #[arg(long, default_value_t = DEFAULT_HORIZON)]
+        horizon: usize,
+        /// Seed of the sample noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Learn a Laplace-only library by TD(0) over the whole γ grid at once,
+    /// from episodes sampled on the MDP or from logged transitions.
+    Learn {
+        /// The MDP file (JSON): states, actions, policies, and the model
+        /// episodes are sampled on.
+        mdp: PathBuf,
+        /// Where to write the library (`.json` or `.safetensors`).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Policies: goals | optimal:γ,… | explicit.
+        #[arg(long)]
+        policies: Option<String>,
+        /// Episodes per policy.
+        #[arg(long, default_value_t = 1000)]
+        episodes: usize,
+        /// Seed of the sampling.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Number of discount factors.
+        #[arg(long, default_value_t = DEFAULT_GAMMAS)]
+        gammas: usize,
+        /// Timeline range H of the library.
+        #[arg(long, default_value_t = DEFAULT_HORIZON)]
+        horizon: usize,
+        /// Learn from logged transitions (JSON lines {"s","a","r","s2","done"}) instead.
+        #[arg(long, requires = "policy")]
+        transitions: Option<PathBuf>,
+        /// The policy the logged transitions follow.
+        #[arg(long)]
+        policy: Option<String>,
     },
 }
 
@@ -98,6 +144,35 @@ fn main() -> ExitCode {
             discount,
             k,
         } => run_decide(&library, &state, &discount, k.as_deref()),
+        Command::Fidelity {
+            mdp,
+            gammas,
+            horizon,
+            seed,
+        } => run_fidelity(&mdp, gammas, horizon, seed),
+        Command::Learn {
+            mdp,
+            output,
+            policies,
+            episodes,
+            seed,
+            gammas,
+            horizon,
+            transitions,
+            policy,
+        } => run_learn(
+            &mdp,
+            &output,
+            policies.as_deref(),
+            fechner::learn::LearnOptions {
+                episodes,
+                seed,
+                gammas,
+                horizon,
+                ..Default::default()
+            },
+            transitions.as_deref().zip(policy.as_deref()),
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -162,7 +237,7 @@ fn run_build(
         .map_err(|e| Failure::Other(format!("{}: cannot create: {e}", output.display())))?;
     let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
     library
-        .write_json(&mut w)
+        .write_for_path(output, &mut w)
         .and_then(|()| std::io::Write::flush(&mut w))
         .map_err(|e| Failure::Other(format!("{}: cannot write: {e}", output.display())))?;
     if started.elapsed() >= quiet_for {
@@ -202,4 +277,55 @@ fn run_decide(library: &Path, state: &str, discount: &str, k: Option<&str>) -> R
     let decision = lib.decide(s, k, &weights, None);
     println!("{}", lib.decision_json(&decision));
     Ok(())
+}
+
+fn run_fidelity(mdp: &Path, gammas: usize, horizon: usize, seed: u64) -> Result<(), Failure> {
+    let doc = read_json(mdp)?;
+    let opts = fechner::fidelity::FidelityOptions {
+        gammas,
+        horizon,
+        seed,
+        ..Default::default()
+    };
+    let stem = mdp
+        .file_stem()
+        .map(|s| s.to_string_lossy().trim_end_matches(".mdp").to_string())
+        .unwrap_or_default();
+    let report = fechner::fidelity::fidelity(&doc, &stem, &opts)
+        .map_err(|e| Failure::Input(format!("{}: {e}", mdp.display())))?;
+    print!("{}", fechner::fidelity::markdown(&report));
+    Ok(())
+}
+
+fn run_learn(
+    mdp: &Path,
+    output: &Path,
+    policies: Option<&str>,
+    mut opts: fechner::learn::LearnOptions,
+    transitions: Option<(&Path, &str)>,
+) -> Result<(), Failure> {
+    let input = |e: fechner::maths::InputError| Failure::Input(e.to_string());
+    opts.policies = policies.map(PolicySpec::parse).transpose().map_err(input)?;
+    let doc = read_json(mdp)?;
+    let stem = mdp
+        .file_stem()
+        .map(|s| s.to_string_lossy().trim_end_matches(".mdp").to_string())
+        .unwrap_or_default();
+    let library = match transitions {
+        None => fechner::learn::learn_from_mdp(&doc, &stem, &opts)
+            .map_err(|e| Failure::Input(format!("{}: {e}", mdp.display())))?,
+        Some((path, policy)) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| Failure::Input(format!("{}: cannot read: {e}", path.display())))?;
+            fechner::learn::learn_from_transitions(&doc, &stem, &opts, policy, &text)
+                .map_err(|e| Failure::Input(format!("{}: {e}", path.display())))?
+        }
+    };
+    let file = std::fs::File::create(output)
+        .map_err(|e| Failure::Other(format!("{}: cannot create: {e}", output.display())))?;
+    let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+    library
+        .write_for_path(output, &mut w)
+        .and_then(|()| std::io::Write::flush(&mut w))
+        .map_err(|e| Failure::Other(format!("{}: cannot write: {e}", output.display())))
 }
