@@ -288,8 +288,14 @@ fn finish(
         values,
         None,
         Some(doc.clone()),
-        Order::Post(3),
+        Order::Post(LEARNT_DEFAULT_K),
         opts.horizon,
     )?;
-    lib.with_precision(Some(precision))
+    let mut lib = lib.with_precision(Some(precision))?;
+    // Estimates this coarse answer few orders: default to one the library answers.
+    lib.default_k = Order::Post(LEARNT_DEFAULT_K.min(lib.max_k()));
+    Ok(lib)
 }
+
+/// Default k of a learnt library (lowered to its max_k where that is smaller).
+pub const LEARNT_DEFAULT_K: u32 = 3;

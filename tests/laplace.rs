@@ -391,6 +391,14 @@ fn learning_converges_on_a_small_mdp() {
         };
         let lib = learn_from_mdp(&doc, "demo", &opts).unwrap();
         assert!(!lib.is_exact());
+        // However coarse, a learnt library answers its own default k.
+        assert!(lib.max_k() >= 1);
+        let spec = Discount::Horizon {
+            steps: 6.0,
+            deadline: None,
+        };
+        let w = lib.weights(&spec, lib.default_k).unwrap();
+        assert!(lib.decide(0, lib.default_k, &w, None).chosen.is_some());
         compare_libraries(&exact, &lib, 1, &specs)
     };
     let (e_few, _) = run(50);

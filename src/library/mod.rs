@@ -101,7 +101,10 @@ impl Laplace {
             options.precision = p;
         }
         let inverter = Inverter::new(gammas, horizon, options)?;
-        let max_k = inverter.max_k(MAX_K);
+        // k = 1, the coarsest and most robust order, is always answered, even
+        // where the grid or the stated precision meets the accuracy target at
+        // no k: a learner's noisy estimates still decide well at k = 1 (README).
+        let max_k = inverter.max_k(MAX_K).max(1);
         Ok(Laplace { inverter, max_k })
     }
 }
@@ -163,7 +166,8 @@ impl Library {
     /// Laplace-only library the largest k whose answers its γ grid (and
     /// stated precision) keep within
     /// [`crate::maths::inversion::MAX_K_BOUND`]` · M`, worked out at load
-    /// ([`Inverter::max_k`]). 0 when the grid answers no k.
+    /// ([`Inverter::max_k`]); at least 1, since k = 1 is always answered
+    /// (the fallback where no k meets the target).
     pub fn max_k(&self) -> u32 {
         self.laplace.as_ref().map_or(MAX_K, |l| l.max_k)
     }
@@ -570,11 +574,6 @@ impl Library {
                 "k",
                 if self.is_exact() {
                     format!("k = {k} is above this library's max_k = {}", self.max_k())
-                } else if self.max_k() == 0 {
-                    format!(
-                        "k = {k} is above this library's max_k = 0: its {} discount factors are too few (or too imprecise) to answer any k within the accuracy target; rebuild it with more",
-                        self.gammas.len()
-                    )
                 } else {
                     format!(
                         "k = {k} is above this library's max_k = {}: its {} discount factors do not resolve a finer timeline (give k <= {})",
