@@ -200,7 +200,7 @@ pub fn fidelity(doc: &Value, name: &str, opts: &FidelityOptions) -> Result<Repor
 /// # Errors
 /// A grid the inversion refuses.
 pub fn twin(exact: &Library, epsilon: f64, seed: u64) -> Result<Library, InputError> {
-    let mut rng = SplitMix64(seed ^ epsilon.to_bits());
+    let mut rng = SplitMix64::new(seed ^ epsilon.to_bits());
     let values: Vec<f64> = exact
         .values
         .iter()
@@ -362,28 +362,4 @@ pub fn markdown(r: &Report) -> String {
     out
 }
 
-/// A small seeded generator (SplitMix64) for reproducible noise.
-pub struct SplitMix64(pub u64);
-
-impl SplitMix64 {
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Standard normal (Box–Muller).
-    pub fn normal(&mut self) -> f64 {
-        let u1 = 1.0 - self.uniform();
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
-}
+pub use crate::rng::SplitMix64;

@@ -94,7 +94,7 @@ impl Learner<'_> {
 pub fn learn_from_mdp(doc: &Value, name: &str, opts: &LearnOptions) -> Result<Library, InputError> {
     let (mdp, policies, gammas) = setup(doc, opts)?;
     let n = mdp.n_states();
-    let mut rng = SplitMix64(opts.seed);
+    let mut rng = SplitMix64::new(opts.seed);
     let mut values = Vec::with_capacity(policies.len() * n * gammas.len());
     let mut fewest = u64::MAX;
     for policy in &policies {
@@ -106,7 +106,7 @@ pub fn learn_from_mdp(doc: &Value, name: &str, opts: &LearnOptions) -> Result<Li
         };
         if !starts.is_empty() {
             for _ in 0..opts.episodes {
-                let mut s = starts[(rng.uniform() * starts.len() as f64) as usize % starts.len()];
+                let mut s = starts[(rng.next_f64() * starts.len() as f64) as usize % starts.len()];
                 for _ in 0..opts.max_steps {
                     let Some(t) = step(&mdp, policy, s, &mut rng) else {
                         break;
@@ -230,10 +230,10 @@ fn step(mdp: &Mdp, policy: &Policy, s: usize, rng: &mut SplitMix64) -> Option<Tr
     let a = match &policy.actions[s] {
         Action::None => return None,
         Action::Det(a) => *a,
-        Action::Stochastic(dist) => pick(dist.iter().map(|&(a, p)| (a, p)), rng)?,
+        Action::Stochastic(dist) => dist[rng.pick(dist.iter().map(|&(_, p)| p))?].0,
     };
     let outcomes = mdp.transitions[s][a].as_ref()?;
-    let i = pick(outcomes.iter().enumerate().map(|(i, o)| (i, o.prob)), rng)?;
+    let i = rng.pick(outcomes.iter().map(|o| o.prob))?;
     let o = &outcomes[i];
     let ends = o.done || mdp.terminal[o.next] || !policy.actions[o.next].acts();
     Some(Transition {
@@ -242,20 +242,6 @@ fn step(mdp: &Mdp, policy: &Policy, s: usize, rng: &mut SplitMix64) -> Option<Tr
         s2: o.next,
         done: ends,
     })
-}
-
-fn pick<T: Copy>(items: impl Iterator<Item = (T, f64)> + Clone, rng: &mut SplitMix64) -> Option<T> {
-    let total: f64 = items.clone().map(|(_, p)| p).sum();
-    let mut u = rng.uniform() * total;
-    let mut last = None;
-    for (x, p) in items {
-        last = Some(x);
-        if u < p {
-            return Some(x);
-        }
-        u -= p;
-    }
-    last
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -17,11 +17,12 @@
 //!   - [`maths::policy`]: policies (`goals`, `optimal:γ,…`, `explicit`).
 //!   - [`maths::evaluate`]: exact timelines `g(τ)` and Laplace samples `V_γ`.
 //!   - [`maths::inversion`]: values and timelines from Laplace samples alone (fit, online Post).
-//!   - [`maths::decide`]: values of a library's policies and the decision.
-//! - [`library`]: the `fechner.library/v1` file format: read, validate, write.
+//! - [`library`]: the `fechner.library/v1` file format (JSON and safetensors):
+//!   read, validate, write; values and decisions.
 //! - [`build`]: MDP file to library (what `fechner build` runs).
 //! - [`server`]: the HTTP/JSON decision service (`fechner serve`).
 //! - [`learn`]: TD(0) over a whole γ grid at once, to a Laplace-only library (`fechner learn`).
+//! - [`rng`]: the seeded generator of rollouts, learning and noise.
 //! - [`fidelity`]: a Laplace-only library against the exact one (`fechner fidelity`).
 #![warn(missing_docs)]
 
@@ -30,4 +31,5 @@ pub mod fidelity;
 pub mod learn;
 pub mod library;
 pub mod maths;
+pub mod rng;
 pub mod server;

@@ -248,10 +248,10 @@ fn max_k_refusals() {
 #[test]
 fn irregular_grid() {
     let h = 256;
-    let mut rng = SplitMix64(7);
+    let mut rng = SplitMix64::new(7);
     let (lo, hi) = ((1.0 / (4.0 * h as f64)).ln(), 4f64.ln());
     let mut sigmas: Vec<f64> = (0..64)
-        .map(|_| (lo + (hi - lo) * rng.uniform()).exp())
+        .map(|_| (lo + (hi - lo) * rng.next_f64()).exp())
         .collect();
     sigmas.sort_by(|a, b| b.total_cmp(a));
     sigmas.dedup();

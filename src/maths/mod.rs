@@ -1,6 +1,5 @@
 //! The mathematics of the method: pure functions and validated types, no I/O.
 
-pub mod decide;
 pub mod discount;
 pub mod evaluate;
 pub mod inversion;
