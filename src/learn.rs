@@ -19,7 +19,7 @@ use crate::library::Library;
 use crate::maths::discount::Order;
 use crate::maths::evaluate::default_gammas;
 use crate::maths::mdp::Mdp;
-use crate::maths::policy::{default_spec, make_policies, Action, Policy, PolicySpec};
+use crate::maths::policy::{Action, Policy, PolicySpec};
 use crate::maths::InputError;
 use serde_json::Value;
 
@@ -212,15 +212,7 @@ fn setup(doc: &Value, opts: &LearnOptions) -> Result<(Mdp, Vec<Policy>, Vec<f64>
     if opts.horizon == 0 || opts.horizon > crate::library::MAX_HORIZON {
         return Err(InputError::new("--horizon", "out of range"));
     }
-    let mdp = Mdp::from_json(doc)?;
-    let spec = match &opts.policies {
-        Some(s) => s.clone(),
-        None => default_spec(&mdp)?,
-    };
-    let policies = make_policies(&mdp, &spec)?;
-    if policies.is_empty() {
-        return Err(InputError::new("--policies", "the policy set is empty"));
-    }
+    let (mdp, policies) = crate::build::model_and_policies(doc, opts.policies.as_ref())?;
     Ok((mdp, policies, default_gammas(opts.gammas, opts.horizon)))
 }
 

@@ -194,6 +194,17 @@ fn read_json(path: &Path) -> Result<serde_json::Value, Failure> {
         .map_err(|e| Failure::Input(format!("{}: not valid JSON: {e}", path.display())))
 }
 
+/// Writes `library` to `output`, in the encoding its extension names.
+fn write_library(library: &Library, output: &Path) -> Result<(), Failure> {
+    let file = std::fs::File::create(output)
+        .map_err(|e| Failure::Other(format!("{}: cannot create: {e}", output.display())))?;
+    let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+    library
+        .write_for_path(output, &mut w)
+        .and_then(|()| std::io::Write::flush(&mut w))
+        .map_err(|e| Failure::Other(format!("{}: cannot write: {e}", output.display())))
+}
+
 fn run_build(
     mdp_path: &Path,
     output: &Path,
@@ -233,13 +244,7 @@ fn run_build(
     };
     let library = build(&doc, &stem, &opts, &progress)
         .map_err(|e| Failure::Input(format!("{}: {e}", mdp_path.display())))?;
-    let file = std::fs::File::create(output)
-        .map_err(|e| Failure::Other(format!("{}: cannot create: {e}", output.display())))?;
-    let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-    library
-        .write_for_path(output, &mut w)
-        .and_then(|()| std::io::Write::flush(&mut w))
-        .map_err(|e| Failure::Other(format!("{}: cannot write: {e}", output.display())))?;
+    write_library(&library, output)?;
     if started.elapsed() >= quiet_for {
         eprintln!(
             "fechner: wrote {} ({} policies, {} states) in {:.1} s",
@@ -321,11 +326,5 @@ fn run_learn(
                 .map_err(|e| Failure::Input(format!("{}: {e}", path.display())))?
         }
     };
-    let file = std::fs::File::create(output)
-        .map_err(|e| Failure::Other(format!("{}: cannot create: {e}", output.display())))?;
-    let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-    library
-        .write_for_path(output, &mut w)
-        .and_then(|()| std::io::Write::flush(&mut w))
-        .map_err(|e| Failure::Other(format!("{}: cannot write: {e}", output.display())))
+    write_library(&library, output)
 }

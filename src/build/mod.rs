@@ -7,7 +7,7 @@ use crate::library::{Library, Timelines};
 use crate::maths::discount::Order;
 use crate::maths::evaluate::{default_gammas, evaluate, parallel_map, PolicyEvaluation};
 use crate::maths::mdp::Mdp;
-use crate::maths::policy::{default_spec, make_policies, PolicySpec};
+use crate::maths::policy::{default_spec, make_policies, Policy, PolicySpec};
 use crate::maths::InputError;
 use serde_json::Value;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -80,15 +80,7 @@ pub fn build(
             "\"exact\" needs exact timelines: drop --no-timelines or give an integer k",
         ));
     }
-    let mdp = Mdp::from_json(doc)?;
-    let spec = match &opts.policies {
-        Some(s) => s.clone(),
-        None => default_spec(&mdp)?,
-    };
-    let policies = make_policies(&mdp, &spec)?;
-    if policies.is_empty() {
-        return Err(InputError::new("--policies", "the policy set is empty"));
-    }
+    let (mdp, policies) = model_and_policies(doc, opts.policies.as_ref())?;
     let gammas = default_gammas(opts.gammas, opts.horizon);
     let evaluations = evaluate_all(&mdp, &policies, &gammas, opts, progress);
 
@@ -130,10 +122,31 @@ pub fn build(
     )
 }
 
+/// The validated MDP of `doc` and the policies `spec` names (the MDP's
+/// default set where `None`): the start of every build and of learning.
+///
+/// # Errors
+/// An invalid MDP, or a policy set it cannot give.
+pub fn model_and_policies(
+    doc: &Value,
+    spec: Option<&PolicySpec>,
+) -> Result<(Mdp, Vec<Policy>), InputError> {
+    let mdp = Mdp::from_json(doc)?;
+    let spec = match spec {
+        Some(s) => s.clone(),
+        None => default_spec(&mdp)?,
+    };
+    let policies = make_policies(&mdp, &spec)?;
+    if policies.is_empty() {
+        return Err(InputError::new("--policies", "the policy set is empty"));
+    }
+    Ok((mdp, policies))
+}
+
 /// Evaluates every policy on the machine's cores, reporting each as it is done.
 fn evaluate_all(
     mdp: &Mdp,
-    policies: &[crate::maths::policy::Policy],
+    policies: &[Policy],
     gammas: &[f64],
     opts: &BuildOptions,
     progress: &(dyn Fn(usize, usize) + Sync),

@@ -3,7 +3,7 @@
 //! A [`Discount`] that exists is valid; [`Discount::shifted`] moves it along
 //! an episode (Algorithm 1) and never fails. [`Order`] is the Post order `k`.
 
-use super::InputError;
+use super::{index_path, json_kind, InputError};
 use serde_json::Value;
 
 /// Largest Post order `k` accepted.
@@ -89,23 +89,6 @@ fn field_path(base: &str, name: &str) -> String {
     }
 }
 
-/// `base[i]`.
-fn index_path(base: &str, i: usize) -> String {
-    format!("{base}[{i}]")
-}
-
-/// The JSON type of `v`, as an error message names it.
-fn type_name(v: &Value) -> &'static str {
-    match v {
-        Value::Null => "null",
-        Value::Bool(_) => "a boolean",
-        Value::Number(_) => "a number",
-        Value::String(_) => "a string",
-        Value::Array(_) => "an array",
-        Value::Object(_) => "an object",
-    }
-}
-
 /// A finite number at `path`, with `-0` read as `0`.
 fn number(v: &Value, path: &str) -> Result<f64, InputError> {
     match v.as_f64() {
@@ -113,7 +96,7 @@ fn number(v: &Value, path: &str) -> Result<f64, InputError> {
         Some(_) => Err(InputError::new(path, "must be a finite number")),
         None => Err(InputError::new(
             path,
-            format!("must be a number, got {}", type_name(v)),
+            format!("must be a number, got {}", json_kind(v)),
         )),
     }
 }
@@ -121,7 +104,7 @@ fn number(v: &Value, path: &str) -> Result<f64, InputError> {
 /// `v` as a JSON object at `path`.
 fn object<'a>(v: &'a Value, path: &str) -> Result<&'a serde_json::Map<String, Value>, InputError> {
     v.as_object()
-        .ok_or_else(|| InputError::new(path, format!("must be an object, got {}", type_name(v))))
+        .ok_or_else(|| InputError::new(path, format!("must be an object, got {}", json_kind(v))))
 }
 
 /// Refuses any key of `map` not in `allowed`.
@@ -285,7 +268,7 @@ impl Discount {
                     kind_path,
                     format!(
                         "must be a string (one of {KINDS}), got {}",
-                        type_name(other)
+                        json_kind(other)
                     ),
                 ))
             }
@@ -366,7 +349,7 @@ impl Discount {
                 let list = pts.as_array().ok_or_else(|| {
                     InputError::new(
                         p.as_str(),
-                        format!("must be an array of [τ*, f] pairs, got {}", type_name(pts)),
+                        format!("must be an array of [τ*, f] pairs, got {}", json_kind(pts)),
                     )
                 })?;
                 if list.is_empty() || list.len() > MAX_PIECEWISE_POINTS {
@@ -433,7 +416,7 @@ impl Discount {
                         p.as_str(),
                         format!(
                             "must be an array of {{\"weight\", \"discount\"}} objects, got {}",
-                            type_name(ts)
+                            json_kind(ts)
                         ),
                     )
                 })?;

@@ -2,7 +2,7 @@
 //! form, parsed from JSON into one validated model.
 
 use super::policy::{Action, Policy};
-use super::InputError;
+use super::{index_path, json_kind, InputError};
 use serde_json::{Map, Value};
 use std::collections::HashMap;
 
@@ -157,48 +157,35 @@ fn key_path(base: &str, key: &str) -> String {
     }
 }
 
-/// The path of element `i` of the array at `base`.
-fn index_path(base: &str, i: usize) -> String {
-    format!("{base}[{i}]")
-}
-
-/// What kind of JSON value `v` is, for messages.
-fn kind(v: &Value) -> &'static str {
-    match v {
-        Value::Null => "null",
-        Value::Bool(_) => "a boolean",
-        Value::Number(_) => "a number",
-        Value::String(_) => "a string",
-        Value::Array(_) => "an array",
-        Value::Object(_) => "an object",
-    }
-}
-
 fn as_object<'a>(v: &'a Value, path: &str) -> Result<&'a Map<String, Value>, InputError> {
     v.as_object()
-        .ok_or_else(|| InputError::new(path, format!("expected an object, found {}", kind(v))))
+        .ok_or_else(|| InputError::new(path, format!("expected an object, found {}", json_kind(v))))
 }
 
 fn as_array<'a>(v: &'a Value, path: &str) -> Result<&'a Vec<Value>, InputError> {
     v.as_array()
-        .ok_or_else(|| InputError::new(path, format!("expected an array, found {}", kind(v))))
+        .ok_or_else(|| InputError::new(path, format!("expected an array, found {}", json_kind(v))))
 }
 
 fn as_str<'a>(v: &'a Value, path: &str) -> Result<&'a str, InputError> {
     v.as_str()
-        .ok_or_else(|| InputError::new(path, format!("expected a string, found {}", kind(v))))
+        .ok_or_else(|| InputError::new(path, format!("expected a string, found {}", json_kind(v))))
 }
 
 fn as_bool(v: &Value, path: &str) -> Result<bool, InputError> {
-    v.as_bool()
-        .ok_or_else(|| InputError::new(path, format!("expected true or false, found {}", kind(v))))
+    v.as_bool().ok_or_else(|| {
+        InputError::new(
+            path,
+            format!("expected true or false, found {}", json_kind(v)),
+        )
+    })
 }
 
 /// A finite number.
 fn as_number(v: &Value, path: &str) -> Result<f64, InputError> {
-    let x = v
-        .as_f64()
-        .ok_or_else(|| InputError::new(path, format!("expected a number, found {}", kind(v))))?;
+    let x = v.as_f64().ok_or_else(|| {
+        InputError::new(path, format!("expected a number, found {}", json_kind(v)))
+    })?;
     if !x.is_finite() {
         return Err(InputError::new(path, "the number must be finite"));
     }
@@ -227,7 +214,7 @@ fn as_label(v: &Value, path: &str) -> Result<String, InputError> {
             path,
             format!(
                 "expected a state label (string or integer), found {}",
-                kind(v)
+                json_kind(v)
             ),
         )),
     }
@@ -715,7 +702,7 @@ fn parse_policies(v: &Value, mdp: &Mdp) -> Result<Vec<Policy>, InputError> {
                         ep,
                         format!(
                         "expected an action name or an object {{action: probability}}, found {}",
-                        kind(other)
+                        json_kind(other)
                     ),
                     ))
                 }

@@ -62,3 +62,21 @@ impl std::fmt::Display for InputError {
 }
 
 impl std::error::Error for InputError {}
+
+/// The path of element `i` of the array at `base`: `base[i]`.
+pub(crate) fn index_path(base: &str, i: usize) -> String {
+    format!("{base}[{i}]")
+}
+
+/// What kind of JSON value `v` is, as error messages name it ("an object").
+pub(crate) fn json_kind(v: &serde_json::Value) -> &'static str {
+    use serde_json::Value;
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
