@@ -23,10 +23,12 @@
 //! - [`server`]: the HTTP/JSON decision service (`fechner serve`).
 //! - [`learn`]: TD(0) over a whole γ grid at once, to a Laplace-only library (`fechner learn`).
 //! - [`fidelity`]: a Laplace-only library against the exact one (`fechner fidelity`).
+//! - [`figures`]: the paper's figures recomputed and drawn as SVG (`fechner figures`).
 #![warn(missing_docs)]
 
 pub mod build;
 pub mod fidelity;
+pub mod figures;
 pub mod learn;
 pub mod library;
 pub mod maths;

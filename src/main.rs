@@ -1,4 +1,5 @@
-//! The `fechner` command line: `build`, `serve`, `decide`, `fidelity`, `learn`. It parses flags and
+//! The `fechner` command line: `build`, `serve`, `decide`, `fidelity`, `learn`,
+//! `figures`. It parses flags and
 //! calls the library; errors go to stderr with exit status 2 (input) or 1
 //! (anything else).
 
@@ -107,6 +108,12 @@ enum Command {
         #[arg(long)]
         policy: Option<String>,
     },
+    /// Redraw the paper's figures 1–6 and S1 from this crate's own maths, as
+    /// SVG files in OUTDIR.
+    Figures {
+        /// Where to write fig1.svg … fig6.svg and figS1.svg (created if missing).
+        outdir: PathBuf,
+    },
 }
 
 /// A failure and its exit status.
@@ -173,6 +180,9 @@ fn main() -> ExitCode {
             },
             transitions.as_deref().zip(policy.as_deref()),
         ),
+        Command::Figures { outdir } => fechner::figures::write_all(&outdir)
+            .map(|paths| paths.iter().for_each(|p| println!("{}", p.display())))
+            .map_err(|e| Failure::Other(format!("{}: {e}", outdir.display()))),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
