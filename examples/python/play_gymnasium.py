@@ -1,0 +1,229 @@
+"""Play a real gymnasium environment with a fechner service choosing every
+action (dynamic policy selection with a shrinking horizon: the episode
+endpoints of contract section 7), and compare the return with the exact
+finite-horizon optimum of the same MDP.
+
+    python play_gymnasium.py --mdp frozenlake.mdp.json --library frozenlake \
+        --env frozenlake --horizon 20 --episodes 500 [--url URL] [--check]
+
+The service holds a library built from the exported MDP (export_gymnasium.py,
+then `fechner build … --policies optimal:0.9,0.99`). Each episode starts one
+service episode with {"kind": "horizon", "steps": H}; at step t the service
+shifts it to H − t and re-selects the policy. Three numbers are reported,
+each averaged over the episodes' start states:
+
+- the optimum: the best expected return within H steps over all policies,
+  by backward induction over the exported MDP;
+- the agent's expected return, computed exactly by the same recursion with
+  the service's own decisions (asked once per remaining horizon and state
+  with decide/batch);
+- the agent's mean return in the real environment, with its standard error.
+
+--check exits with status 1 unless the measured mean agrees with the
+agent's expected return (within 4 standard errors) and that return does not
+exceed the optimum: the service played what it decided, and its decisions
+are consistent with the model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import warnings
+
+from export_gymnasium import ENVS, make
+from fechner_client import Fechner
+
+
+def load_mdp(path: str):
+    """States, actions, and outcomes[s][a] = [(p, s2, r, done)] (indices);
+    a missing action is None. Terminal states as in contract section 4."""
+    with open(path) as f:
+        doc = json.load(f)
+    actions = doc["actions"]
+    states = list(doc["transitions"])
+    index = {s: i for i, s in enumerate(states)}
+
+    def idx(label) -> int:
+        label = str(label)
+        if label not in index:
+            index[label] = len(states)
+            states.append(label)
+        return index[label]
+
+    rows = []
+    for s in list(doc["transitions"]):
+        row = []
+        for a in actions:
+            outs = doc["transitions"][s].get(a)
+            row.append(None if outs is None else [(p, idx(s2), r, d) for p, s2, r, d in outs])
+        rows.append(row)
+    rows += [[None] * len(actions) for _ in range(len(states) - len(rows))]
+    terminal = []
+    for i, row in enumerate(rows):
+        outs = [o for r in row if r is not None for o in r]
+        terminal.append(not outs or all(s2 == i and r == 0 and d for _, s2, r, d in outs))
+    return doc, states, actions, rows, terminal
+
+
+def backup(rows, terminal, prev, choose):
+    """One step of the finite-horizon recursion: the value with one more step
+    to go, given `prev` (the values with one step fewer). `choose(s, q)`
+    picks the action index from the action values `q` (None: no action)."""
+    out = []
+    for s, row in enumerate(rows):
+        if terminal[s]:
+            out.append(0.0)
+            continue
+        q = [
+            None if outs is None else sum(p * (r + (0.0 if d else prev[s2])) for p, s2, r, d in outs)
+            for outs in row
+        ]
+        a = choose(s, q)
+        out.append(0.0 if a is None or q[a] is None else q[a])
+    return out
+
+
+def optimum(rows, terminal, horizon):
+    """V_H(s): the best expected return within H steps."""
+    v = [0.0] * len(rows)
+    for _ in range(horizon):
+
+        def best(_s, q):
+            live = [(x, a) for a, x in enumerate(q) if x is not None]
+            return max(live)[1] if live else None
+
+        v = backup(rows, terminal, v, best)
+    return v
+
+
+def agent_value(svc, lib, states, actions, rows, terminal, horizon, k):
+    """The agent's exact expected return within H steps from every state:
+    the recursion with the service's decision at each (remaining horizon,
+    state), asked with decide/batch."""
+    live = [s for s in range(len(rows)) if not terminal[s]]
+    v = [0.0] * len(rows)
+    for remaining in range(1, horizon + 1):
+        results = svc.decide_batch(
+            lib,
+            [
+                {"state": states[s], "discount": {"kind": "horizon", "steps": remaining}, "k": k}
+                for s in live
+            ],
+        )
+        chosen = {}
+        for s, res in zip(live, results):
+            if "error" in res:
+                raise SystemExit(f"decide/batch failed at state {states[s]}: {res['error']}")
+            a = res["action"]
+            chosen[s] = None if a is None else actions.index(a)
+        v = backup(rows, terminal, v, lambda s, _q: chosen.get(s))
+    return v
+
+
+def play(svc, lib, env, actions, horizon, k, seed):
+    """One episode in the real environment; returns (start state, return)."""
+    obs, _ = env.reset(seed=seed)
+    start = int(obs)
+    total = 0.0
+    ep = svc.start_episode(lib, str(start), {"kind": "horizon", "steps": horizon}, k)
+    try:
+        decision = ep["decision"]
+        for _t in range(horizon):
+            name = decision["action"]
+            if name is None:  # no policy of the library acts here
+                break
+            obs, reward, terminated, truncated, _ = env.step(actions.index(name))
+            total += float(reward)
+            if terminated or truncated:
+                break
+            decision = svc.step_episode(ep["episode"], str(int(obs)))["decision"]
+    finally:
+        svc.delete_episode(ep["episode"])
+    return start, total
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--url", default="http://127.0.0.1:8080")
+    ap.add_argument("--mdp", required=True, help="the exported MDP file")
+    ap.add_argument("--library", required=True, help="the library id on the service")
+    ap.add_argument("--env", required=True, choices=list(ENVS))
+    ap.add_argument("--horizon", type=int, default=20)
+    ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0, help="episode i resets with seed + i")
+    ap.add_argument("--k", default="exact", help='"exact" or a Post order')
+    ap.add_argument("--check", action="store_true")
+    ap.add_argument("--json", action="store_true", help="print the report as one JSON line too")
+    a = ap.parse_args(argv)
+    k = a.k if a.k == "exact" else int(a.k)
+
+    svc = Fechner(a.url)
+    _doc, states, actions, rows, terminal = load_mdp(a.mdp)
+    index = {s: i for i, s in enumerate(states)}
+    ids, kwargs = ENVS[a.env]
+    env_id, env = make(ids, **kwargs)
+
+    v_opt = optimum(rows, terminal, a.horizon)
+    v_agent = agent_value(svc, a.library, states, actions, rows, terminal, a.horizon, k)
+
+    returns, opt, expected = [], [], []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for i in range(a.episodes):
+            start, ret = play(svc, a.library, env, actions, a.horizon, k, a.seed + i)
+            returns.append(ret)
+            opt.append(v_opt[index[str(start)]])
+            expected.append(v_agent[index[str(start)]])
+    n = len(returns)
+    mean = sum(returns) / n
+    var = sum((x - mean) ** 2 for x in returns) / max(n - 1, 1)
+    se = math.sqrt(var / n)
+    mean_opt = sum(opt) / n
+    mean_exp = sum(expected) / n
+    start_decision = svc.decide(
+        a.library, states[index[str(env.reset(seed=a.seed)[0])]],
+        {"kind": "horizon", "steps": a.horizon}, k,
+    )
+    report = {
+        "env": env_id,
+        "options": kwargs,
+        "library": a.library,
+        "horizon": a.horizon,
+        "k": k,
+        "episodes": n,
+        "mean_return": mean,
+        "standard_error": se,
+        "agent_expected_return": mean_exp,
+        "optimum_expected_return": mean_opt,
+        "policies_at_first_start": {v["policy"]: v["value"] for v in start_decision["values"]},
+    }
+    print(f"{env_id} {kwargs}, horizon {a.horizon}, k = {k}, {n} episodes (seeds {a.seed}..{a.seed + n - 1})")
+    print(f"  agent, played:        mean return {mean:.4f} ± {se:.4f} (standard error)")
+    print(f"  agent, exact:         expected return {mean_exp:.4f}")
+    print(f"  finite-horizon optimum: expected return {mean_opt:.4f}")
+    if mean_opt != 0:
+        print(f"  agent / optimum:      {mean_exp / mean_opt:.4f}")
+    for name, value in report["policies_at_first_start"].items():
+        print(f"  single policy {name}: {value:.4f} within {a.horizon} steps (first start)")
+    if a.json:
+        print(json.dumps(report))
+    if a.check:
+        tol = 4 * se + 1e-6
+        problems = []
+        if abs(mean - mean_exp) > tol:
+            problems.append(f"mean return {mean:.4f} is not within {tol:.4f} of the expected {mean_exp:.4f}")
+        if mean_exp > mean_opt + 1e-9:
+            problems.append(f"expected return {mean_exp:.6f} exceeds the optimum {mean_opt:.6f}")
+        if problems:
+            for p in problems:
+                print(f"check failed: {p}", file=sys.stderr)
+            return 1
+        print("check passed")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
