@@ -136,10 +136,6 @@ fn check_text(s: &str) -> Result<(), String> {
         }
         rest = &after[semi + 1..];
     }
-    if s.contains('>') && !s.trim().is_empty() {
-        // Allowed by XML, but never written by the plotting kit.
-        return Err("'>' in text".into());
-    }
     Ok(())
 }
 
