@@ -368,7 +368,7 @@ pub fn tick_label(t: f64) -> String {
 /// About `count` ticks at multiples of 1, 2 or 5 times a power of ten.
 pub fn nice_ticks(lo: f64, hi: f64, count: usize) -> Vec<(f64, String)> {
     let span = hi - lo;
-    if !(span > 0.0) || count == 0 {
+    if span.is_nan() || span <= 0.0 || count == 0 {
         return Vec::new();
     }
     let raw = span / count as f64;
