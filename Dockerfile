@@ -16,11 +16,13 @@ RUN mkdir src benches \
     && cargo build --release --locked \
     && rm -rf src benches
 
-# The crate itself. The binary compiles in the reference library and the OpenAPI document.
+# The crate itself. The binary compiles in the reference library, the OpenAPI document
+# and the web page.
 COPY src ./src
 COPY benches ./benches
 COPY api ./api
 COPY policies ./policies
+COPY web ./web
 # The stubs' artifacts are newer than the copied sources; remove them so cargo rebuilds.
 RUN rm -rf target/release/.fingerprint/fechner-* target/release/deps/fechner-* target/release/deps/libfechner-* \
     && cargo build --release --locked \

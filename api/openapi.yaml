@@ -42,8 +42,39 @@ tags:
     description: Whole episodes run inside the server on a library's model.
   - name: admin
     description: Operations that need the admin token.
+  - name: web
+    description: A page for people, built on this API alone.
 
 paths:
+  /:
+    parameters:
+      - $ref: '#/components/parameters/RequestIdHeader'
+    get:
+      tags: [web]
+      operationId: webPage
+      summary: The web page
+      description: |
+        One self-contained HTML page (styles and script inline, nothing fetched from elsewhere)
+        that lists the libraries, draws a gridworld with every state's chosen policy and
+        action under a discount spec set with its controls, plots the policies' timelines at a
+        clicked state, and draws a rollout. It uses only the operations of this document. Its
+        query string sets the controls' first values: `library`, `state`, `kind`
+        (`horizon`, `hyperbolic`, `exponential`, `window`), `steps`, `rate`, `gamma`, `from`,
+        `to`, `k` (an integer or `exact`).
+      responses:
+        '200':
+          description: The page.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            text/html:
+              schema:
+                type: string
+                minLength: 1
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+
   /healthz:
     parameters:
       - $ref: '#/components/parameters/RequestIdHeader'
@@ -187,6 +218,43 @@ paths:
                 has_model: true
                 default_k: 30
                 max_k: 1000
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
+  /v1/libraries/{id}/model:
+    parameters:
+      - $ref: '#/components/parameters/LibraryId'
+      - $ref: '#/components/parameters/RequestIdHeader'
+    get:
+      tags: [libraries]
+      operationId: getLibraryModel
+      summary: The MDP a library was built from
+      description: |
+        The library's model document as stored in its file: a gridworld
+        (`{"gridworld": {"map", "rewards", "slip", "step_reward"}, …}`) or a general MDP
+        (`{"actions", "start", "transitions", …}`). 404 when the library has none
+        (`has_model: false` in its summary).
+      responses:
+        '200':
+          description: The model document.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Model'
+              example:
+                name: demo
+                gridworld:
+                  map: ['S....', '.#..A', '....B']
+                  rewards: {A: 1.0, B: 2.0}
+                  slip: 0.0
+                  step_reward: 0.0
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -657,8 +725,8 @@ components:
             $ref: '#/components/schemas/Problem'
     NotFound:
       description: |
-        An unknown library, episode or path (and the admin routes when no admin token is
-        configured).
+        An unknown library, episode or path, a library's model when it has none (and the
+        admin routes when no admin token is configured).
       headers:
         x-request-id:
           $ref: '#/components/headers/RequestId'
@@ -1057,6 +1125,13 @@ components:
               - $ref: '#/components/schemas/Decision'
               - $ref: '#/components/schemas/BatchError'
 
+    Model:
+      type: object
+      description: |
+        An MDP document (SPEC §4), free-form here: a gridworld has a `gridworld` object with
+        `map` (rows of `.` free, `#` wall, `S` start, any other character a reward key),
+        `rewards` (key → reward), `slip` and `step_reward`; a general MDP has `actions`,
+        `start`, `transitions` and perhaps `policies`.
     LibrarySummary:
       type: object
       required: [id, name, states, policies, actions, gammas, horizon, timeline_source, has_model, default_k, max_k]

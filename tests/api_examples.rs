@@ -17,12 +17,14 @@ use std::time::{Duration, Instant};
 
 /// Every operation of the document, each exercised by [`contract`].
 const OPERATIONS: &[(&str, &str)] = &[
+    ("get", "/"),
     ("get", "/healthz"),
     ("get", "/readyz"),
     ("get", "/metrics"),
     ("get", "/openapi.json"),
     ("get", "/v1/libraries"),
     ("get", "/v1/libraries/{id}"),
+    ("get", "/v1/libraries/{id}/model"),
     ("post", "/v1/libraries/{id}/decide"),
     ("post", "/v1/libraries/{id}/decide/batch"),
     ("get", "/v1/libraries/{id}/timeline"),
@@ -1107,6 +1109,12 @@ async fn health(api: &Api) {
         .expect(200)
         .await;
 
+    // The web page: HTML, with the element that shows the chosen policy.
+    let page = api.get("/", &[]).expect(200).await;
+    assert!(page.text.starts_with("<!doctype html>"));
+    assert!(page.text.contains(r#"id="chosen-policy""#));
+    api.call(Method::POST, "/", &[]).expect(405).await;
+
     let served = api.get("/openapi.json", &[]).expect(200).await;
     assert!(
         json_eq(&served.json, &api.doc),
@@ -1193,6 +1201,37 @@ async fn libraries(api: &Api) -> Value {
     }
     api.get("/v1/libraries/{id}", &["no-such-library"])
         .expect(404)
+        .await;
+
+    // The model: the gridworld the library was built from, one map cell per state.
+    let model = api
+        .get("/v1/libraries/{id}/model", &[LIB])
+        .expect(200)
+        .await
+        .json;
+    let map: Vec<String> = strings(&model["gridworld"]["map"]);
+    let free = map
+        .iter()
+        .map(|row| row.chars().filter(|&c| c != '#').count())
+        .sum::<usize>();
+    assert_eq!(
+        json!(free),
+        summary["states"],
+        "the model's map has one non-wall cell per state"
+    );
+    let rewards = model["gridworld"]["rewards"].as_object().unwrap();
+    let keys: Vec<String> = rewards.keys().cloned().collect();
+    assert_eq!(
+        keys,
+        strings(&summary["policies"]),
+        "one goal policy per reward key (§4)"
+    );
+    api.get("/v1/libraries/{id}/model", &["no-such-library"])
+        .expect(404)
+        .await;
+    api.call(Method::POST, "/v1/libraries/{id}/model", &[LIB])
+        .json(json!({}))
+        .expect(405)
         .await;
     summary
 }

@@ -153,6 +153,61 @@ async fn libraries_are_summarised() {
     assert_eq!(&one.json(), demo);
 }
 
+/// The model route gives the library's MDP document as stored; a library
+/// without a model answers a 404 problem that says so.
+#[tokio::test]
+async fn library_model_or_404() {
+    let app = spawn_app().await;
+    let r = app.get("/v1/libraries/demo/model").await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    let model = r.json();
+    let map = &model["gridworld"]["map"];
+    assert!(
+        map.as_array().is_some_and(|rows| !rows.is_empty()),
+        "{model}"
+    );
+    assert!(model["gridworld"]["rewards"].get("A").is_some(), "{model}");
+    let p = app.get("/v1/libraries/laplace/model").await.problem(404);
+    assert!(
+        p["type"].as_str().unwrap_or("").ends_with("/no-model"),
+        "{p}"
+    );
+    assert!(
+        p["detail"].as_str().unwrap_or("").contains("has_model"),
+        "{p}"
+    );
+    app.get("/v1/libraries/nope/model").await.problem(404);
+    app.post("/v1/libraries/demo/model", &json!({}))
+        .await
+        .problem(405);
+}
+
+/// `GET /` is the web page: one HTML document that loads nothing from
+/// elsewhere and calls only the public API.
+#[tokio::test]
+async fn web_page_is_served() {
+    let app = spawn_app().await;
+    let r = app.get("/").await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    let ct = r.header("content-type").unwrap_or_default();
+    assert!(ct.starts_with("text/html"), "{ct}");
+    assert!(
+        r.text.starts_with("<!doctype html>"),
+        "{}",
+        &r.text[..40.min(r.text.len())]
+    );
+    assert!(r.text.contains(r#"id="chosen-policy""#));
+    for external in ["http://", "https://", "//cdn", "<script src", "<link "] {
+        let found = r
+            .text
+            .match_indices(external)
+            .map(|(i, _)| &r.text[i.saturating_sub(40)..(i + 60).min(r.text.len())])
+            .find(|ctx| !ctx.contains("www.w3.org/2000/svg"));
+        assert!(found.is_none(), "the page refers elsewhere: {found:?}");
+    }
+    app.post("/", &json!({})).await.problem(405);
+}
+
 /// An unknown library is a 404 problem on every library route.
 #[tokio::test]
 async fn unknown_library_is_404() {
@@ -172,6 +227,7 @@ async fn unknown_library_is_404() {
     app.get("/v1/libraries/nope/timeline?state=0,0&policy=A")
         .await
         .problem(404);
+    app.get("/v1/libraries/nope/model").await.problem(404);
 }
 
 // ---- decide ----

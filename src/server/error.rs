@@ -25,6 +25,8 @@ pub enum ApiError {
     UnknownLibrary(String),
     /// No live episode with this id (404).
     UnknownEpisode(String),
+    /// The library with this id has no model (404).
+    NoModel(String),
     /// No route for this path (404).
     NoRoute(String),
     /// The route exists but not for this method (405).
@@ -58,9 +60,10 @@ impl ApiError {
         match self {
             ApiError::MalformedJson(_) | ApiError::BadQuery(_) => StatusCode::BAD_REQUEST,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
-            ApiError::UnknownLibrary(_) | ApiError::UnknownEpisode(_) | ApiError::NoRoute(_) => {
-                StatusCode::NOT_FOUND
-            }
+            ApiError::UnknownLibrary(_)
+            | ApiError::UnknownEpisode(_)
+            | ApiError::NoModel(_)
+            | ApiError::NoRoute(_) => StatusCode::NOT_FOUND,
             ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
@@ -81,6 +84,7 @@ impl ApiError {
             ApiError::Unauthorized => "unauthorized",
             ApiError::UnknownLibrary(_) => "unknown-library",
             ApiError::UnknownEpisode(_) => "unknown-episode",
+            ApiError::NoModel(_) => "no-model",
             ApiError::NoRoute(_) => "not-found",
             ApiError::MethodNotAllowed(_) => "method-not-allowed",
             ApiError::PayloadTooLarge(_) => "payload-too-large",
@@ -101,6 +105,7 @@ impl ApiError {
             ApiError::Unauthorized => "missing or wrong admin token",
             ApiError::UnknownLibrary(_) => "unknown library",
             ApiError::UnknownEpisode(_) => "unknown episode",
+            ApiError::NoModel(_) => "no model",
             ApiError::NoRoute(_) => "not found",
             ApiError::MethodNotAllowed(_) => "method not allowed",
             ApiError::PayloadTooLarge(_) => "body too large",
@@ -122,6 +127,9 @@ impl ApiError {
             ApiError::UnknownLibrary(id) => format!("no library {id:?}: GET /v1/libraries lists them"),
             ApiError::UnknownEpisode(id) => {
                 format!("no live episode {id:?}: it ended, was deleted, or timed out; start one with POST /v1/libraries/{{id}}/episodes")
+            }
+            ApiError::NoModel(id) => {
+                format!("library {id:?} was built without its model (its summary says has_model: false)")
             }
             ApiError::NoRoute(path) => format!("no route {path:?}: GET /openapi.json lists the API"),
             ApiError::MethodNotAllowed(m) => format!("method {m} is not allowed here: see the Allow header"),

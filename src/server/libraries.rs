@@ -1,4 +1,5 @@
-//! `GET /v1/libraries`, `GET /v1/libraries/{id}` and the timeline route.
+//! `GET /v1/libraries`, `GET /v1/libraries/{id}`, the model and the timeline
+//! routes.
 
 use super::decide::check_k;
 use super::error::ApiError;
@@ -172,4 +173,22 @@ pub async fn timeline(
         g,
     };
     Ok(Json(body).into_response())
+}
+
+/// `GET /v1/libraries/{id}/model`: the MDP document the library was built
+/// from, as stored in its file (a gridworld's map, rewards and slip, or a
+/// general MDP's transitions).
+///
+/// # Errors
+/// 503 before the libraries are loaded, 404 for an unknown id or a library
+/// without a model.
+pub async fn model(
+    State(state): State<AppState>,
+    PathParam(id): PathParam<String>,
+) -> Result<Response, ApiError> {
+    let loaded = library(&state, &id)?;
+    match &loaded.lib.model {
+        Some(model) => Ok(Json(&model.document).into_response()),
+        None => Err(ApiError::NoModel(id)),
+    }
 }

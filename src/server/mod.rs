@@ -5,8 +5,9 @@
 //! is `fechner serve`: settings, logging, loading, binding, signals.
 //!
 //! One module per resource: [`health`] (`/healthz`, `/readyz`, `/openapi.json`),
-//! [`libraries`] (summaries, timelines), [`decide`] (decisions, batches),
-//! [`episodes`], [`rollout`], [`admin`] (reload), [`metrics`]. Shared pieces:
+//! [`web`] (the page at `/`), [`libraries`] (summaries, models, timelines),
+//! [`decide`] (decisions, batches), [`episodes`], [`rollout`], [`admin`]
+//! (reload), [`metrics`]. Shared pieces:
 //! [`state`] (settings, registry), [`cache`] (weights), [`error`] (the one
 //! error type), [`extract`] (extractors that answer in that type), [`rng`].
 
@@ -22,6 +23,7 @@ pub mod metrics;
 pub mod rng;
 pub mod rollout;
 pub mod state;
+pub mod web;
 
 pub use error::ApiError;
 pub use state::{AppState, Config};
@@ -119,6 +121,7 @@ async fn timeout(State(state): State<AppState>, req: Request, next: Next) -> Res
 pub fn app(state: AppState) -> Router {
     let config = state.config().clone();
     Router::new()
+        .route("/", get(web::index))
         .route("/healthz", get(health::healthz))
         .route("/readyz", get(health::readyz))
         .route("/metrics", get(metrics::metrics))
@@ -130,6 +133,7 @@ pub fn app(state: AppState) -> Router {
             "/v1/libraries/{id}/decide/batch",
             post(decide::batch).layer(DefaultBodyLimit::max(config.batch_body_limit)),
         )
+        .route("/v1/libraries/{id}/model", get(libraries::model))
         .route("/v1/libraries/{id}/timeline", get(libraries::timeline))
         .route("/v1/libraries/{id}/episodes", post(episodes::start))
         .route("/v1/libraries/{id}/rollout", post(rollout::rollout))
