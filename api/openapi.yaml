@@ -505,6 +505,8 @@ paths:
           $ref: '#/components/responses/NotFound'
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
+        '503':
+          $ref: '#/components/responses/Unavailable'
 
   /v1/libraries/{id}/rollout:
     parameters:
@@ -594,6 +596,8 @@ paths:
           $ref: '#/components/responses/MethodNotAllowed'
         '422':
           $ref: '#/components/responses/Unprocessable'
+        '503':
+          $ref: '#/components/responses/Unavailable'
 
 components:
   securitySchemes:
@@ -707,10 +711,20 @@ components:
           schema:
             $ref: '#/components/schemas/Problem'
     Unavailable:
-      description: The libraries are not loaded yet, or the request timed out; retry later.
+      description: |
+        The libraries are not loaded yet, the request timed out, the episode table is full, or
+        more requests are in flight than the service is configured for
+        (`--max-concurrent-requests`, default 1024; such a request is refused at once, not
+        queued); retry after `Retry-After` seconds.
       headers:
         x-request-id:
           $ref: '#/components/headers/RequestId'
+        Retry-After:
+          description: Seconds to wait before retrying.
+          required: false
+          schema:
+            type: integer
+            minimum: 0
       content:
         application/problem+json:
           schema:

@@ -43,6 +43,8 @@ pub enum ApiError {
     NotReady,
     /// The request took longer than the configured timeout (503).
     Timeout,
+    /// Too many requests in flight (503): this one was refused unread.
+    Overloaded,
     /// A fault of the service itself (500): logged, answered generically.
     Internal(String),
 }
@@ -65,7 +67,10 @@ impl ApiError {
             ApiError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Invalid(_) | ApiError::ReloadFailed(_) => StatusCode::UNPROCESSABLE_ENTITY,
-            ApiError::EpisodesFull | ApiError::NotReady | ApiError::Timeout => {
+            ApiError::EpisodesFull
+            | ApiError::NotReady
+            | ApiError::Timeout
+            | ApiError::Overloaded => {
                 StatusCode::SERVICE_UNAVAILABLE
             }
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
@@ -90,6 +95,7 @@ impl ApiError {
             ApiError::EpisodesFull => "episodes-full",
             ApiError::NotReady => "not-ready",
             ApiError::Timeout => "timeout",
+            ApiError::Overloaded => "overloaded",
             ApiError::Internal(_) => "internal",
         }
     }
@@ -110,6 +116,7 @@ impl ApiError {
             ApiError::EpisodesFull => "too many live episodes",
             ApiError::NotReady => "not ready",
             ApiError::Timeout => "request timed out",
+            ApiError::Overloaded => "too many requests in flight",
             ApiError::Internal(_) => "internal error",
         }
     }
@@ -134,6 +141,7 @@ impl ApiError {
             ApiError::EpisodesFull => "the episode table is full: end episodes with DELETE /v1/episodes/{id}, or retry later".into(),
             ApiError::NotReady => "the libraries are still loading; retry shortly".into(),
             ApiError::Timeout => "the request took longer than the service's timeout; ask for less work (fewer items, fewer steps)".into(),
+            ApiError::Overloaded => "the service is answering as many requests as it is configured to (--max-concurrent-requests); retry after the Retry-After delay".into(),
             ApiError::Internal(_) => "the service failed to answer this request; it has been logged".into(),
         }
     }
@@ -193,7 +201,7 @@ impl IntoResponse for ApiError {
                     HeaderValue::from(EPISODES_FULL_RETRY_AFTER_SECS),
                 );
             }
-            ApiError::NotReady | ApiError::Timeout => {
+            ApiError::NotReady | ApiError::Timeout | ApiError::Overloaded => {
                 headers.insert(header::RETRY_AFTER, HeaderValue::from(1u64));
             }
             ApiError::Unauthorized => {

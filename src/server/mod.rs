@@ -35,6 +35,7 @@ use axum::Router;
 use std::future::Future;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::Duration;
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::trace::TraceLayer;
@@ -81,6 +82,17 @@ pub struct ServeArgs {
     /// Largest decide/batch request body in bytes.
     #[arg(long, env = "FECHNER_BATCH_BODY_LIMIT", default_value_t = 16 << 20)]
     pub batch_body_limit: usize,
+    /// Most requests in flight on the /v1 and /admin routes (at least 1); past it 503 with Retry-After.
+    #[arg(
+        long,
+        env = "FECHNER_MAX_CONCURRENT_REQUESTS",
+        default_value_t = state::DEFAULT_MAX_CONCURRENT_REQUESTS,
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..)
+    )]
+    pub max_concurrent_requests: usize,
+    /// Seconds requests in flight may take to finish after SIGTERM or Ctrl-C; then the process exits anyway.
+    #[arg(long, env = "FECHNER_SHUTDOWN_GRACE", default_value_t = 10)]
+    pub shutdown_grace: u64,
 }
 
 impl ServeArgs {
@@ -95,6 +107,7 @@ impl ServeArgs {
             request_timeout: Duration::from_secs(self.request_timeout),
             body_limit: self.body_limit,
             batch_body_limit: self.batch_body_limit,
+            max_concurrent_requests: self.max_concurrent_requests,
         }
     }
 }
@@ -114,8 +127,31 @@ async fn timeout(State(state): State<AppState>, req: Request, next: Next) -> Res
     }
 }
 
+/// Routes that are never refused for load: probes and documents, which a
+/// loaded service must still answer.
+fn bypasses_limit(path: &str) -> bool {
+    matches!(path, "/healthz" | "/readyz" | "/metrics" | "/openapi.json")
+}
+
+/// Refuses a request at once (503, `Retry-After`) when
+/// [`Config::max_concurrent_requests`] are in flight, rather than queueing
+/// it: a client learns at once that it should back off.
+async fn limit_concurrency(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    if bypasses_limit(req.uri().path()) {
+        return next.run(req).await;
+    }
+    match Arc::clone(state.in_flight()).try_acquire_owned() {
+        Ok(permit) => {
+            let resp = next.run(req).await;
+            drop(permit);
+            resp
+        }
+        Err(_) => ApiError::Overloaded.into_response(),
+    }
+}
+
 /// The router of every endpoint of contract §7, with request ids, tracing,
-/// metrics, the timeout and the body limits.
+/// metrics, the timeout, the concurrency limit and the body limits.
 pub fn app(state: AppState) -> Router {
     let config = state.config().clone();
     Router::new()
@@ -136,6 +172,10 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/episodes/{id}/step", post(episodes::step))
         .route("/v1/episodes/{id}", delete(episodes::end))
         .route("/admin/reload", post(admin::reload))
+        .route_layer(middleware::from_fn_with_state(
+            state.clone(),
+            limit_concurrency,
+        ))
         .route_layer(middleware::from_fn(metrics::tag_route))
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
@@ -275,11 +315,42 @@ async fn serve(args: ServeArgs) -> ExitCode {
     }
     #[cfg(unix)]
     spawn_sighup_reload(state.clone());
-    match run(listener, state, shutdown_signal()).await {
+    match serve_until_stopped(listener, state, Duration::from_secs(args.shutdown_grace)).await {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("serving failed: {e}");
             ExitCode::FAILURE
+        }
+    }
+}
+
+/// [`run`] until SIGTERM or Ctrl-C, then at most `grace` more for the
+/// requests in flight: a stuck client cannot hold the process up forever.
+async fn serve_until_stopped(
+    listener: tokio::net::TcpListener,
+    state: AppState,
+    grace: Duration,
+) -> std::io::Result<()> {
+    let (stopping_tx, stopping_rx) = tokio::sync::oneshot::channel::<()>();
+    let signal = async move {
+        shutdown_signal().await;
+        let _ = stopping_tx.send(());
+    };
+    let deadline = async move {
+        if stopping_rx.await.is_ok() {
+            tokio::time::sleep(grace).await;
+        } else {
+            std::future::pending::<()>().await;
+        }
+    };
+    tokio::select! {
+        result = run(listener, state, signal) => result,
+        () = deadline => {
+            tracing::warn!(
+                grace_seconds = grace.as_secs_f64(),
+                "requests still in flight after the shutdown grace period; exiting anyway"
+            );
+            Ok(())
         }
     }
 }
@@ -293,7 +364,13 @@ pub fn serve_command(args: ServeArgs) -> ExitCode {
         .enable_all()
         .build()
     {
-        Ok(rt) => rt.block_on(serve(args)),
+        Ok(rt) => {
+            let code = rt.block_on(serve(args));
+            // Blocking work abandoned after the grace period must not hold
+            // the exit up.
+            rt.shutdown_timeout(Duration::from_millis(100));
+            code
+        }
         Err(e) => {
             eprintln!("error: cannot start the runtime: {e}");
             ExitCode::FAILURE

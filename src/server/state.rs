@@ -30,7 +30,13 @@ pub struct Config {
     pub body_limit: usize,
     /// Largest body, in bytes, of `decide/batch`.
     pub batch_body_limit: usize,
+    /// Most requests answered at once on the `/v1` and `/admin` routes; past
+    /// it a request is refused at once with 503 and `Retry-After`. At least 1.
+    pub max_concurrent_requests: usize,
 }
+
+/// Requests in flight past which the service answers 503 (`--max-concurrent-requests`).
+pub const DEFAULT_MAX_CONCURRENT_REQUESTS: usize = 1024;
 
 impl Default for Config {
     fn default() -> Self {
@@ -43,6 +49,7 @@ impl Default for Config {
             request_timeout: Duration::from_secs(10),
             body_limit: 1 << 20,
             batch_body_limit: 16 << 20,
+            max_concurrent_requests: DEFAULT_MAX_CONCURRENT_REQUESTS,
         }
     }
 }
@@ -100,6 +107,7 @@ struct Shared {
     episodes: Episodes,
     metrics: Metrics,
     reload: tokio::sync::Mutex<()>,
+    in_flight: Arc<tokio::sync::Semaphore>,
 }
 
 /// The state of the service; cheap to clone.
@@ -117,7 +125,11 @@ impl AppState {
     /// A service with no libraries yet: `/readyz` answers 503 until
     /// [`AppState::install`].
     pub fn loading(config: Config) -> AppState {
+        let permits = config
+            .max_concurrent_requests
+            .clamp(1, tokio::sync::Semaphore::MAX_PERMITS);
         AppState(Arc::new(Shared {
+            in_flight: Arc::new(tokio::sync::Semaphore::new(permits)),
             cache: WeightCache::new(config.weight_cache_entries),
             episodes: Episodes::new(config.max_episodes, config.episode_idle_timeout),
             config,
@@ -188,6 +200,11 @@ impl AppState {
     /// The live episodes.
     pub fn episodes(&self) -> &Episodes {
         &self.0.episodes
+    }
+
+    /// Permits for requests in flight, one per request on the limited routes.
+    pub fn in_flight(&self) -> &Arc<tokio::sync::Semaphore> {
+        &self.0.in_flight
     }
 
     /// The counters.

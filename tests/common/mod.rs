@@ -3,6 +3,8 @@
 
 #![allow(dead_code)]
 
+pub mod raw;
+
 use fechner::library::Library;
 use fechner::server::{run, AppState, Config};
 use serde_json::Value;
