@@ -14,6 +14,10 @@ pub const MAX_MIXTURE_TERMS: usize = 16;
 pub const MAX_MIXTURE_DEPTH: usize = 4;
 /// Most points in one piecewise-linear spec.
 pub const MAX_PIECEWISE_POINTS: usize = 256;
+/// Largest piecewise value `f` and mixture `weight`. Far beyond any useful
+/// discount, and small enough that no weight of a spec (at most 16 terms,
+/// 4 deep) can overflow to ∞.
+pub const MAX_SCALE: f64 = 1e12;
 
 /// The Post order of the inversion: an integer `k` in `1..=MAX_K`, or the
 /// undistorted limit `"exact"` (U ≡ 1).
@@ -161,6 +165,18 @@ fn non_negative(v: &Value, path: &str) -> Result<f64, InputError> {
     let x = number(v, path)?;
     if x < 0.0 {
         return Err(InputError::new(path, format!("must be ≥ 0, got {v}")));
+    }
+    Ok(x)
+}
+
+/// A number in `[0, MAX_SCALE]` at `path`: a piecewise value or a mixture weight.
+fn scale(v: &Value, path: &str) -> Result<f64, InputError> {
+    let x = non_negative(v, path)?;
+    if x > MAX_SCALE {
+        return Err(InputError::new(
+            path,
+            format!("must be at most {MAX_SCALE:e}, got {v}"),
+        ));
     }
     Ok(x)
 }
@@ -404,7 +420,7 @@ impl Discount {
                             ));
                         }
                     }
-                    let f = non_negative(&pair[1], &index_path(&ip, 1))?;
+                    let f = scale(&pair[1], &index_path(&ip, 1))?;
                     points.push((x, f));
                 }
                 Ok(Discount::Piecewise {
@@ -451,8 +467,7 @@ impl Discount {
                     let ip = index_path(&p, i);
                     let term = object(item, &ip)?;
                     only_fields(term, &ip, &["weight", "discount"])?;
-                    let weight =
-                        non_negative(required(term, &ip, "weight")?, &field_path(&ip, "weight"))?;
+                    let weight = scale(required(term, &ip, "weight")?, &field_path(&ip, "weight"))?;
                     let inner = Discount::parse_at(
                         required(term, &ip, "discount")?,
                         &field_path(&ip, "discount"),

@@ -178,7 +178,8 @@ fn piecewise_value(points: &[(f64, f64)], x: f64) -> f64 {
     let i = points.partition_point(|&(xi, _)| xi < x);
     let (xa, fa) = points[i - 1];
     let (xb, fb) = points[i];
-    fa + (fb - fa) * (x - xa) / (xb - xa)
+    // The fraction first: (fb − fa)·(x − xa) alone may overflow.
+    fa + (fb - fa) * ((x - xa) / (xb - xa))
 }
 
 /// Fills `out` with `F_k` for integer `k ≥ 1`.

@@ -3,6 +3,7 @@
 
 #![allow(dead_code)]
 
+pub mod mutate;
 pub mod raw;
 
 use fechner::library::Library;
