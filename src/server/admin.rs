@@ -1,6 +1,7 @@
 //! `POST /admin/reload`: re-read the library directory, guarded by a bearer token.
 
 use super::error::ApiError;
+use super::extract::IgnoredBody;
 use super::state::AppState;
 use axum::extract::State;
 use axum::http::{header, HeaderMap};
@@ -42,6 +43,7 @@ pub fn authorize(state: &AppState, headers: &HeaderMap, path: &str) -> Result<()
 pub async fn reload(
     State(state): State<AppState>,
     headers: HeaderMap,
+    _body: IgnoredBody,
 ) -> Result<Json<Value>, ApiError> {
     authorize(&state, &headers, "/admin/reload")?;
     match state.reload().await {

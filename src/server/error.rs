@@ -70,9 +70,7 @@ impl ApiError {
             ApiError::EpisodesFull
             | ApiError::NotReady
             | ApiError::Timeout
-            | ApiError::Overloaded => {
-                StatusCode::SERVICE_UNAVAILABLE
-            }
+            | ApiError::Overloaded => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -146,6 +144,24 @@ impl ApiError {
         }
     }
 
+    /// Whether this error is answered before the request body has been read
+    /// (or with part of it unread). The connection is then closed after the
+    /// answer, and says so (`Connection: close`), so that a client does not
+    /// send its next request on a connection the server is about to drop.
+    pub fn leaves_body_unread(&self) -> bool {
+        matches!(
+            self,
+            ApiError::BadQuery(_)
+                | ApiError::Unauthorized
+                | ApiError::NoRoute(_)
+                | ApiError::MethodNotAllowed(_)
+                | ApiError::PayloadTooLarge(_)
+                | ApiError::UnsupportedMediaType
+                | ApiError::Overloaded
+                | ApiError::Timeout
+        )
+    }
+
     /// The problem document (RFC 9457).
     pub fn problem(&self) -> Problem {
         Problem {
@@ -194,6 +210,9 @@ impl IntoResponse for ApiError {
             header::CONTENT_TYPE,
             HeaderValue::from_static("application/problem+json"),
         );
+        if self.leaves_body_unread() {
+            headers.insert(header::CONNECTION, HeaderValue::from_static("close"));
+        }
         match self {
             ApiError::EpisodesFull => {
                 headers.insert(

@@ -68,6 +68,23 @@ where
     }
 }
 
+/// A body read and discarded (413 over the route's limit), for routes that
+/// take none: reading it keeps the connection reusable.
+#[derive(Debug)]
+pub struct IgnoredBody;
+
+impl FromRequest<AppState> for IgnoredBody {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
+        let limit = state.config().body_limit_for(req.uri().path());
+        Bytes::from_request(req, state)
+            .await
+            .map(|_| IgnoredBody)
+            .map_err(|r| body_error(r, limit))
+    }
+}
+
 /// A query string: 400 if it does not parse into `T`.
 #[derive(Debug)]
 pub struct QueryParams<T>(pub T);
