@@ -18,6 +18,9 @@ info:
     - Timeline `points`: 64 by default, from 2 to 4096.
     - Request bodies: at most 1 MiB, 16 MiB for `/decide/batch` (413 beyond).
     - A batch holds at most 10 000 requests (422 beyond).
+    - Requests in flight: at most 1024 by default (`--max-concurrent-requests`); past it a
+      request is refused at once with 503 and `Retry-After`. The probes and this document
+      are exempt.
     - Open episodes: the maximum number and the idle timeout after which an episode is
       forgotten are configurable, see README.
 
@@ -910,7 +913,7 @@ components:
 
     PiecewiseDiscount:
       description: |
-        Linear between points [τ*, f], τ* strictly increasing, f ≥ 0; the first value is held
+        Linear between points [τ*, f], τ* strictly increasing, 0 ≤ f ≤ 1e300; the first value is held
         before the first point and the last after the last.
       type: object
       required: [kind, points]
@@ -931,14 +934,17 @@ components:
                 description: τ*
               - type: number
                 minimum: 0
-                description: f(τ*)
+                maximum: 1.0e+300
+                description: f(τ*), at most 1e300
         deadline:
           $ref: '#/components/schemas/Deadline'
       examples:
         - {kind: piecewise, points: [[0, 1], [10, 1], [20, 0]]}
 
     MixtureDiscount:
-      description: Σ weight·f over 1 to 16 terms; mixtures nest at most 4 deep.
+      description: |
+        Σ weight·f over 1 to 16 terms; mixtures nest at most 4 deep; Σ weight × (the term's
+        largest value) is at most 1e300.
       type: object
       required: [kind, terms]
       additionalProperties: false

@@ -236,6 +236,15 @@ fn accepted_spec_holds(d: &Discount, rng_bits: u64) -> Result<(), TestCaseError>
     let d = d.shifted(shift);
     let w = weights(&d, k, 64);
     prop_assert_eq!(w.len(), 64);
+    let peak = d.peak();
+    prop_assert!(
+        w.iter().all(|&x| (0.0..=peak * (1.0 + 1e-9)).contains(&x)),
+        "weights outside [0, peak = {}] for {:?} at k = {:?}: {:?}",
+        peak,
+        d,
+        k,
+        w
+    );
     prop_assert!(
         w.iter().all(|x| x.is_finite()),
         "non-finite weights for {:?} at k = {:?}: {:?}",
@@ -290,6 +299,52 @@ fn discount_parser_on_mutated_specs() {
         let v = mutate_value(&specs[i], &mut rng, 4);
         spec_result_holds(&v, rng.next_u64())
     });
+}
+
+/// Found by the mutation run: a piecewise value near f64::MAX, shifted,
+/// gave −∞ exact weights. Such a value is refused; the largest accepted one
+/// keeps every weight finite, shifted or not, and so does a mixture at the
+/// bound; one past it is refused.
+#[test]
+fn huge_spec_values_are_bounded() {
+    let refused = [
+        json!({"kind": "piecewise", "points": [[0, 1.7976931348623157e308], [10, 1], [20, 0]]}),
+        json!({"kind": "mixture", "terms": [
+            {"weight": 1e300, "discount": {"kind": "horizon", "steps": 5}},
+            {"weight": 1e300, "discount": {"kind": "horizon", "steps": 9}}
+        ]}),
+        json!({"kind": "mixture", "terms": [
+            {"weight": 1e10, "discount": {"kind": "piecewise", "points": [[0, 1e295]]}}
+        ]}),
+    ];
+    for v in refused {
+        let e = Discount::from_json(&v, "discount").expect_err("refused");
+        assert!(e.message.contains("at most"), "{e}");
+    }
+    let accepted = [
+        json!({"kind": "piecewise", "points": [[0, 1e300], [10, 1], [20, 0]]}),
+        json!({"kind": "mixture", "terms": [
+            {"weight": 0.5e300, "discount": {"kind": "horizon", "steps": 5}},
+            {"weight": 0.5e300, "discount": {"kind": "window", "from": 2, "to": 9}}
+        ]}),
+    ];
+    for v in accepted {
+        let d = Discount::from_json(&v, "discount").expect("accepted");
+        for shift in [0, 1, 15] {
+            for k in [
+                Order::Post(1),
+                Order::Post(30),
+                Order::Post(1000),
+                Order::Exact,
+            ] {
+                let w = weights(&d.shifted(shift), k, 64);
+                assert!(
+                    w.iter().all(|x| x.is_finite() && *x >= 0.0),
+                    "{v} +{shift} {k}: {w:?}"
+                );
+            }
+        }
+    }
 }
 
 // ---- request bodies through the router ----

@@ -300,3 +300,23 @@ async fn deep_nesting_is_400() {
         .await
         .problem(422);
 }
+
+/// A refusal that leaves the body unread closes the connection and says so;
+/// one that read the body keeps the connection open.
+#[tokio::test]
+async fn unread_bodies_close_the_connection() {
+    let app = spawn_app().await;
+    let r = app
+        .post_raw(DECIDE, decide_body(), Some("text/plain"))
+        .await;
+    r.problem(415);
+    assert_eq!(r.header("connection").as_deref(), Some("close"));
+    let r = app
+        .decide(
+            "demo",
+            json!({"state": "nowhere", "discount": {"kind": "horizon", "steps": 1}}),
+        )
+        .await;
+    r.problem(422);
+    assert_eq!(r.header("connection"), None);
+}

@@ -14,10 +14,10 @@ pub const MAX_MIXTURE_TERMS: usize = 16;
 pub const MAX_MIXTURE_DEPTH: usize = 4;
 /// Most points in one piecewise-linear spec.
 pub const MAX_PIECEWISE_POINTS: usize = 256;
-/// Largest piecewise value `f` and mixture `weight`. Far beyond any useful
-/// discount, and small enough that no weight of a spec (at most 16 terms,
-/// 4 deep) can overflow to ∞.
-pub const MAX_SCALE: f64 = 1e12;
+/// Largest value a spec may take anywhere: a piecewise `f`, and a mixture's
+/// `Σ weight × (largest value of its term)`. Post-k weights are averages of
+/// `f`, so they stay below it, finite, shifted or not.
+pub const MAX_PEAK: f64 = 1e300;
 
 /// The Post order of the inversion: an integer `k` in `1..=MAX_K`, or the
 /// undistorted limit `"exact"` (U ≡ 1).
@@ -169,13 +169,13 @@ fn non_negative(v: &Value, path: &str) -> Result<f64, InputError> {
     Ok(x)
 }
 
-/// A number in `[0, MAX_SCALE]` at `path`: a piecewise value or a mixture weight.
-fn scale(v: &Value, path: &str) -> Result<f64, InputError> {
+/// A number in `[0, MAX_PEAK]` at `path`: a piecewise value.
+fn peak_value(v: &Value, path: &str) -> Result<f64, InputError> {
     let x = non_negative(v, path)?;
-    if x > MAX_SCALE {
+    if x > MAX_PEAK {
         return Err(InputError::new(
             path,
-            format!("must be at most {MAX_SCALE:e}, got {v}"),
+            format!("must be at most {MAX_PEAK:e}, got {v}"),
         ));
     }
     Ok(x)
@@ -276,6 +276,18 @@ impl std::fmt::Display for Order {
 }
 
 impl Discount {
+    /// An upper bound of `f` over all τ*: 1 for the step and decay kinds,
+    /// the largest point of a piecewise spec, `Σ weight × peak` for a mixture.
+    pub fn peak(&self) -> f64 {
+        match self {
+            Discount::Piecewise { points, .. } => {
+                points.iter().map(|&(_, f)| f).fold(0.0, f64::max)
+            }
+            Discount::Mixture { terms } => terms.iter().map(|(w, t)| w * t.peak()).sum(),
+            _ => 1.0,
+        }
+    }
+
     /// Parses and validates a spec of contract §3. `path` names `v` in error
     /// paths (e.g. `"discount"` gives `discount.terms[1].discount.rate`).
     ///
@@ -420,7 +432,7 @@ impl Discount {
                             ));
                         }
                     }
-                    let f = scale(&pair[1], &index_path(&ip, 1))?;
+                    let f = peak_value(&pair[1], &index_path(&ip, 1))?;
                     points.push((x, f));
                 }
                 Ok(Discount::Piecewise {
@@ -467,7 +479,8 @@ impl Discount {
                     let ip = index_path(&p, i);
                     let term = object(item, &ip)?;
                     only_fields(term, &ip, &["weight", "discount"])?;
-                    let weight = scale(required(term, &ip, "weight")?, &field_path(&ip, "weight"))?;
+                    let weight =
+                        non_negative(required(term, &ip, "weight")?, &field_path(&ip, "weight"))?;
                     let inner = Discount::parse_at(
                         required(term, &ip, "discount")?,
                         &field_path(&ip, "discount"),
@@ -475,7 +488,15 @@ impl Discount {
                     )?;
                     terms.push((weight, inner));
                 }
-                Ok(Discount::Mixture { terms })
+                let mixture = Discount::Mixture { terms };
+                let peak = mixture.peak();
+                if !peak.is_finite() || peak > MAX_PEAK {
+                    return Err(InputError::new(
+                        p,
+                        format!("Σ weight × (the term's largest value) must be at most {MAX_PEAK:e}, got {peak:e}"),
+                    ));
+                }
+                Ok(mixture)
             }
             other => Err(InputError::new(
                 kind_path,

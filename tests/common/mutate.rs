@@ -82,6 +82,8 @@ pub const EDGE_NUMBERS: &[f64] = &[
     1_000_000_000_001.0,
     1e15,
     1e300,
+    1.000_000_000_1e300,
+    1e308,
     f64::MAX,
     -f64::MAX,
     f64::MIN_POSITIVE,
