@@ -303,3 +303,19 @@ async fn shutdown_grace_bounds_the_drain() {
     let log = server.log.lock().map(|l| l.clone()).unwrap_or_default();
     assert!(log.contains("grace"), "{log}");
 }
+
+/// `--max-concurrent-requests 0` would refuse every request: it is a usage
+/// error (exit 2), as is a grace that is not a number.
+#[test]
+fn limits_are_checked_at_start() {
+    let dir = demo_dir();
+    for args in [
+        ["--max-concurrent-requests", "0"],
+        ["--shutdown-grace", "soon"],
+    ] {
+        let out = serve(dir.path(), &args).output().expect("run fechner");
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(args[0]), "{err}");
+    }
+}
