@@ -14,6 +14,10 @@ pub const MAX_MIXTURE_TERMS: usize = 16;
 pub const MAX_MIXTURE_DEPTH: usize = 4;
 /// Most points in one piecewise-linear spec.
 pub const MAX_PIECEWISE_POINTS: usize = 256;
+/// Largest value a spec may take anywhere: a piecewise `f`, and a mixture's
+/// `Σ weight × (largest value of its term)`. Post-k weights are averages of
+/// `f`, so they stay below it, finite, shifted or not.
+pub const MAX_PEAK: f64 = 1e300;
 
 /// The Post order of the inversion: an integer `k` in `1..=MAX_K`, or the
 /// undistorted limit `"exact"` (U ≡ 1).
@@ -148,6 +152,18 @@ fn non_negative(v: &Value, path: &str) -> Result<f64, InputError> {
     Ok(x)
 }
 
+/// A number in `[0, MAX_PEAK]` at `path`: a piecewise value.
+fn peak_value(v: &Value, path: &str) -> Result<f64, InputError> {
+    let x = non_negative(v, path)?;
+    if x > MAX_PEAK {
+        return Err(InputError::new(
+            path,
+            format!("must be at most {MAX_PEAK:e}, got {v}"),
+        ));
+    }
+    Ok(x)
+}
+
 /// A number `> 0` at `path`.
 fn positive(v: &Value, path: &str) -> Result<f64, InputError> {
     let x = number(v, path)?;
@@ -243,6 +259,18 @@ impl std::fmt::Display for Order {
 }
 
 impl Discount {
+    /// An upper bound of `f` over all τ*: 1 for the step and decay kinds,
+    /// the largest point of a piecewise spec, `Σ weight × peak` for a mixture.
+    pub fn peak(&self) -> f64 {
+        match self {
+            Discount::Piecewise { points, .. } => {
+                points.iter().map(|&(_, f)| f).fold(0.0, f64::max)
+            }
+            Discount::Mixture { terms } => terms.iter().map(|(w, t)| w * t.peak()).sum(),
+            _ => 1.0,
+        }
+    }
+
     /// Parses and validates a spec of contract §3. `path` names `v` in error
     /// paths (e.g. `"discount"` gives `discount.terms[1].discount.rate`).
     ///
@@ -387,7 +415,7 @@ impl Discount {
                             ));
                         }
                     }
-                    let f = non_negative(&pair[1], &index_path(&ip, 1))?;
+                    let f = peak_value(&pair[1], &index_path(&ip, 1))?;
                     points.push((x, f));
                 }
                 Ok(Discount::Piecewise {
@@ -443,7 +471,15 @@ impl Discount {
                     )?;
                     terms.push((weight, inner));
                 }
-                Ok(Discount::Mixture { terms })
+                let mixture = Discount::Mixture { terms };
+                let peak = mixture.peak();
+                if !peak.is_finite() || peak > MAX_PEAK {
+                    return Err(InputError::new(
+                        p,
+                        format!("Σ weight × (the term's largest value) must be at most {MAX_PEAK:e}, got {peak:e}"),
+                    ));
+                }
+                Ok(mixture)
             }
             other => Err(InputError::new(
                 kind_path,

@@ -45,6 +45,8 @@ pub enum ApiError {
     NotReady,
     /// The request took longer than the configured timeout (503).
     Timeout,
+    /// Too many requests in flight (503): this one was refused unread.
+    Overloaded,
     /// A fault of the service itself (500): logged, answered generically.
     Internal(String),
 }
@@ -68,9 +70,10 @@ impl ApiError {
             ApiError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Invalid(_) | ApiError::ReloadFailed(_) => StatusCode::UNPROCESSABLE_ENTITY,
-            ApiError::EpisodesFull | ApiError::NotReady | ApiError::Timeout => {
-                StatusCode::SERVICE_UNAVAILABLE
-            }
+            ApiError::EpisodesFull
+            | ApiError::NotReady
+            | ApiError::Timeout
+            | ApiError::Overloaded => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -94,6 +97,7 @@ impl ApiError {
             ApiError::EpisodesFull => "episodes-full",
             ApiError::NotReady => "not-ready",
             ApiError::Timeout => "timeout",
+            ApiError::Overloaded => "overloaded",
             ApiError::Internal(_) => "internal",
         }
     }
@@ -115,6 +119,7 @@ impl ApiError {
             ApiError::EpisodesFull => "too many live episodes",
             ApiError::NotReady => "not ready",
             ApiError::Timeout => "request timed out",
+            ApiError::Overloaded => "too many requests in flight",
             ApiError::Internal(_) => "internal error",
         }
     }
@@ -142,8 +147,27 @@ impl ApiError {
             ApiError::EpisodesFull => "the episode table is full: end episodes with DELETE /v1/episodes/{id}, or retry later".into(),
             ApiError::NotReady => "the libraries are still loading; retry shortly".into(),
             ApiError::Timeout => "the request took longer than the service's timeout; ask for less work (fewer items, fewer steps)".into(),
+            ApiError::Overloaded => "the service is answering as many requests as it is configured to (--max-concurrent-requests); retry after the Retry-After delay".into(),
             ApiError::Internal(_) => "the service failed to answer this request; it has been logged".into(),
         }
+    }
+
+    /// Whether this error is answered before the request body has been read
+    /// (or with part of it unread). The connection is then closed after the
+    /// answer, and says so (`Connection: close`), so that a client does not
+    /// send its next request on a connection the server is about to drop.
+    pub fn leaves_body_unread(&self) -> bool {
+        matches!(
+            self,
+            ApiError::BadQuery(_)
+                | ApiError::Unauthorized
+                | ApiError::NoRoute(_)
+                | ApiError::MethodNotAllowed(_)
+                | ApiError::PayloadTooLarge(_)
+                | ApiError::UnsupportedMediaType
+                | ApiError::Overloaded
+                | ApiError::Timeout
+        )
     }
 
     /// The problem document (RFC 9457).
@@ -194,6 +218,9 @@ impl IntoResponse for ApiError {
             header::CONTENT_TYPE,
             HeaderValue::from_static("application/problem+json"),
         );
+        if self.leaves_body_unread() {
+            headers.insert(header::CONNECTION, HeaderValue::from_static("close"));
+        }
         match self {
             ApiError::EpisodesFull => {
                 headers.insert(
@@ -201,7 +228,7 @@ impl IntoResponse for ApiError {
                     HeaderValue::from(EPISODES_FULL_RETRY_AFTER_SECS),
                 );
             }
-            ApiError::NotReady | ApiError::Timeout => {
+            ApiError::NotReady | ApiError::Timeout | ApiError::Overloaded => {
                 headers.insert(header::RETRY_AFTER, HeaderValue::from(1u64));
             }
             ApiError::Unauthorized => {
