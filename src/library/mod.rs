@@ -715,6 +715,25 @@ pub const REFERENCE_JSON: &str = include_str!("../../policies/fig5.json");
 
 impl Serialize for Library {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.serialize_document(s, true)
+    }
+}
+
+/// The library document without its arrays (`gammas`, `values`,
+/// `timelines`), policies as `[{"name"}]`: the safetensors metadata.
+pub(crate) struct MetadataView<'a>(pub &'a Library);
+
+impl Serialize for MetadataView<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.0.serialize_document(s, false)
+    }
+}
+
+impl Library {
+    /// The `fechner.library/v1` document; with `arrays` false, without its
+    /// numeric arrays and with policies by name only (streamed either way:
+    /// no intermediate `Value` of the arrays, which can be gigabytes).
+    fn serialize_document<S: Serializer>(&self, s: S, arrays: bool) -> Result<S::Ok, S::Error> {
         let (p, n, m) = (self.policies.len(), self.n_states(), self.gammas.len());
         let mut map = s.serialize_map(None)?;
         map.serialize_entry("format", FORMAT)?;
@@ -722,6 +741,19 @@ impl Serialize for Library {
         map.serialize_entry("description", &self.description)?;
         map.serialize_entry("states", &self.states)?;
         map.serialize_entry("actions", &self.actions)?;
+        if !arrays {
+            let policies: Vec<Value> = self
+                .policies
+                .iter()
+                .map(|pol| json!({"name": pol.name}))
+                .collect();
+            map.serialize_entry("policies", &policies)?;
+            if let Some(model) = &self.model {
+                map.serialize_entry("model", &model.document)?;
+            }
+            map.serialize_entry("defaults", &self.defaults_json())?;
+            return map.end();
+        }
         let policies: Vec<Value> = self
             .policies
             .iter()
@@ -756,6 +788,11 @@ impl Serialize for Library {
         if let Some(model) = &self.model {
             map.serialize_entry("model", &model.document)?;
         }
+        map.serialize_entry("defaults", &self.defaults_json())?;
+        map.end()
+    }
+
+    fn defaults_json(&self) -> Map<String, Value> {
         let mut defaults = Map::new();
         defaults.insert("k".into(), self.default_k.to_json());
         if !self.is_exact() {
@@ -764,8 +801,7 @@ impl Serialize for Library {
         if let Some(p) = self.precision {
             defaults.insert("precision".into(), json!(p));
         }
-        map.serialize_entry("defaults", &defaults)?;
-        map.end()
+        defaults
     }
 }
 

@@ -383,32 +383,18 @@ impl Library {
             self.gammas.len(),
             self.actions.len(),
         );
-        let mut doc = serde_json::to_value(self).map_err(std::io::Error::other)?;
-        if let Some(o) = doc.as_object_mut() {
-            for key in ["gammas", "values", "timelines"] {
-                o.remove(key);
-            }
-            o.insert(
-                "policies".into(),
-                Value::Array(
-                    self.policies
-                        .iter()
-                        .map(|pol| json!({"name": pol.name}))
-                        .collect(),
-                ),
-            );
-        }
+        let doc = serde_json::to_string(&super::MetadataView(self)).map_err(std::io::Error::other)?;
         let stochastic = self.policies.iter().any(|pol| {
             pol.actions
                 .iter()
                 .any(|x| matches!(x, Action::Stochastic(_)))
         });
 
-        let mut blobs: Vec<(&str, &str, Vec<usize>, Vec<u8>)> = Vec::new();
-        blobs.push(("gammas", "F64", vec![m], f64_bytes(&self.gammas)));
-        blobs.push(("values", "F64", vec![p, n, m], f64_bytes(&self.values)));
+        let mut blobs: Vec<(&str, &str, Vec<usize>, Blob)> = Vec::new();
+        blobs.push(("gammas", "F64", vec![m], Blob::F64(&self.gammas)));
+        blobs.push(("values", "F64", vec![p, n, m], Blob::F64(&self.values)));
         if let Some(t) = &self.timelines {
-            blobs.push(("timelines", "F64", vec![p, n, t.horizon], f64_bytes(&t.g)));
+            blobs.push(("timelines", "F64", vec![p, n, t.horizon], Blob::F64(&t.g)));
         }
         let actions: Vec<u8> = self
             .policies
@@ -421,7 +407,7 @@ impl Library {
                     .to_le_bytes()
             })
             .collect();
-        blobs.push(("actions", "I32", vec![p, n], actions));
+        blobs.push(("actions", "I32", vec![p, n], Blob::Bytes(actions)));
         if stochastic {
             let mut probs = vec![0f32; p * n * a];
             for (i, pol) in self.policies.iter().enumerate() {
@@ -439,18 +425,19 @@ impl Library {
                 }
             }
             let bytes = probs.iter().flat_map(|x| x.to_le_bytes()).collect();
-            blobs.push(("action_probs", "F32", vec![p, n, a], bytes));
+            blobs.push(("action_probs", "F32", vec![p, n, a], Blob::Bytes(bytes)));
         }
 
         let mut header = Map::new();
-        header.insert("__metadata__".into(), json!({"fechner": doc.to_string()}));
+        header.insert("__metadata__".into(), json!({"fechner": doc}));
         let mut offset = 0usize;
-        for (name, dtype, shape, bytes) in &blobs {
+        for (name, dtype, shape, blob) in &blobs {
+            let len = blob.len();
             header.insert(
                 (*name).into(),
-                json!({"dtype": dtype, "shape": shape, "data_offsets": [offset, offset + bytes.len()]}),
+                json!({"dtype": dtype, "shape": shape, "data_offsets": [offset, offset + len]}),
             );
-            offset += bytes.len();
+            offset += len;
         }
         let mut text = Value::Object(header).to_string().into_bytes();
         // Pad with spaces so that the data starts 8-byte aligned.
@@ -459,13 +446,42 @@ impl Library {
         }
         w.write_all(&(text.len() as u64).to_le_bytes())?;
         w.write_all(&text)?;
-        for (_, _, _, bytes) in &blobs {
-            w.write_all(bytes)?;
+        for (_, _, _, blob) in &blobs {
+            blob.write_to(&mut w)?;
         }
         Ok(())
     }
 }
 
-fn f64_bytes(xs: &[f64]) -> Vec<u8> {
-    xs.iter().flat_map(|x| x.to_le_bytes()).collect()
+/// A tensor's data: f64s written little-endian in chunks (no copy of the
+/// whole array), or bytes ready to write.
+enum Blob<'a> {
+    F64(&'a [f64]),
+    Bytes(Vec<u8>),
+}
+
+impl Blob<'_> {
+    fn len(&self) -> usize {
+        match self {
+            Blob::F64(xs) => xs.len() * 8,
+            Blob::Bytes(b) => b.len(),
+        }
+    }
+
+    fn write_to<W: Write>(&self, w: &mut W) -> std::io::Result<()> {
+        match self {
+            Blob::Bytes(b) => w.write_all(b),
+            Blob::F64(xs) => {
+                let mut buf = Vec::with_capacity(1 << 16);
+                for chunk in xs.chunks(1 << 13) {
+                    buf.clear();
+                    for x in chunk {
+                        buf.extend_from_slice(&x.to_le_bytes());
+                    }
+                    w.write_all(&buf)?;
+                }
+                Ok(())
+            }
+        }
+    }
 }
