@@ -1,20 +1,30 @@
 #!/usr/bin/env bash
-# Load test of fechner serve on loopback, with wrk: GET /healthz (the floor), POST decide
-# with one cached spec, and POST decide with a new horizon on every request. Prints a
-# markdown table of requests/s, p50 and p99 latency, and their ratios to /healthz.
+# Load test of fechner serve on loopback, with wrk, in one run: GET /healthz (the floor),
+# POST decide with one cached spec, POST decide with a new horizon on every request,
+# episode steps (EPISODE_COUNT episodes created with curl, stepped round-robin), and
+# decide/batch (BATCH_ITEMS items a request, BATCH_CONNECTIONS connections). Prints a
+# markdown table of requests/s, p50 and p99 latency, their ratios to /healthz, and the
+# batch's policy evaluations per second (items/s × policies), with the targets.
 #
 # Usage: bench/load.sh            (from anywhere in the repository)
 # Environment: THREADS (2), CONNECTIONS (64), DURATION (seconds, 10), FECHNER_LIBRARY (fig5),
-#              CARGO_TARGET_DIR (target).
+#              FECHNER_POLICIES (a policies directory to serve; default: the built-in
+#              library), EPISODE_COUNT (256), BATCH_ITEMS (1000), BATCH_CONNECTIONS (8),
+#              DECIDE_STATE ("0,0"), CARGO_TARGET_DIR (target), SKIP_BUILD (unset).
 set -euo pipefail
 
 THREADS="${THREADS:-2}"
 CONNECTIONS="${CONNECTIONS:-64}"
 DURATION="${DURATION:-10}"
+EPISODE_COUNT="${EPISODE_COUNT:-256}"
+BATCH_CONNECTIONS="${BATCH_CONNECTIONS:-8}"
 export FECHNER_LIBRARY="${FECHNER_LIBRARY:-fig5}"
+export BATCH_ITEMS="${BATCH_ITEMS:-1000}"
+export DECIDE_STATE="${DECIDE_STATE:-0,0}"
+export WRK_THREADS="$THREADS"
 
-for n in "$THREADS" "$CONNECTIONS" "$DURATION"; do
-  [[ "$n" =~ ^[1-9][0-9]*$ ]] || { echo "THREADS, CONNECTIONS and DURATION must be positive integers" >&2; exit 2; }
+for n in "$THREADS" "$CONNECTIONS" "$DURATION" "$EPISODE_COUNT" "$BATCH_ITEMS" "$BATCH_CONNECTIONS"; do
+  [[ "$n" =~ ^[1-9][0-9]*$ ]] || { echo "THREADS, CONNECTIONS, DURATION, EPISODE_COUNT, BATCH_ITEMS and BATCH_CONNECTIONS must be positive integers" >&2; exit 2; }
 done
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -28,9 +38,12 @@ if ! command -v wrk >/dev/null 2>&1; then
   $sudo apt-get install -y -qq --no-install-recommends wrk >/dev/null
 fi
 command -v curl >/dev/null 2>&1 || { echo "curl is needed" >&2; exit 2; }
+command -v python3 >/dev/null 2>&1 || { echo "python3 is needed (to read JSON answers)" >&2; exit 2; }
 
-echo "building the release binary" >&2
-(cd "$repo" && cargo build --release --quiet)
+if [[ -z "${SKIP_BUILD:-}" ]]; then
+  echo "building the release binary" >&2
+  (cd "$repo" && cargo build --release --quiet)
+fi
 target_dir="${CARGO_TARGET_DIR:-$repo/target}"
 [[ "$target_dir" = /* ]] || target_dir="$repo/$target_dir"
 bin="$target_dir/release/fechner"
@@ -47,10 +60,10 @@ cleanup() {
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 
-# A policies directory that does not exist: the server serves its built-in library. Port 0:
-# the kernel picks a free port, which the server prints.
+# Without FECHNER_POLICIES, a policies directory that does not exist: the server serves its
+# built-in library. Port 0: the kernel picks a free port, which the server prints.
 NO_COLOR=1 RUST_LOG="${RUST_LOG:-warn,fechner=info}" \
-  "$bin" serve --addr 127.0.0.1:0 --policies "$work/no-policies" >"$work/server.log" 2>&1 &
+  "$bin" serve --addr 127.0.0.1:0 --policies "${FECHNER_POLICIES:-$work/no-policies}" >"$work/server.log" 2>&1 &
 server_pid=$!
 
 addr=""
@@ -67,18 +80,33 @@ for _ in $(seq 1 300); do
   [[ "$(curl -s -o /dev/null -w '%{http_code}' "$base/readyz")" == 200 ]] && break
   sleep 0.1
 done
-decide_body='{"state": "0,0", "discount": {"kind": "horizon", "steps": 20}}'
+decide_body="{\"state\": \"$DECIDE_STATE\", \"discount\": {\"kind\": \"horizon\", \"steps\": 20}}"
 for check in "$base/healthz" "$base/readyz"; do
   curl -sS --fail-with-body -o /dev/null "$check"
 done
 curl -sS --fail-with-body -o /dev/null --json "$decide_body" "$base/v1/libraries/$FECHNER_LIBRARY/decide"
 
-# run NAME [wrk args…]: runs wrk, keeps its output in $work/NAME.txt.
+# The library's size: policies per batch item, and the states the batch cycles over.
+curl -sS --fail-with-body -o "$work/summary.json" "$base/v1/libraries/$FECHNER_LIBRARY"
+read -r n_policies n_states < <(python3 -c 'import json, sys; d = json.load(open(sys.argv[1])); print(len(d["policies"]), d["states"])' "$work/summary.json")
+export BATCH_STATES="$n_states"
+
+# Episodes to step: a horizon far beyond the steps a run takes, so that every step is a
+# real decision on a new (shifted) spec, whose weights each episode after the first finds
+# cached.
+export EPISODES="$work/episodes.txt"
+episode_body="{\"state\": \"$DECIDE_STATE\", \"discount\": {\"kind\": \"horizon\", \"steps\": 100000000}}"
+for _ in $(seq 1 "$EPISODE_COUNT"); do
+  curl -sS --fail-with-body --json "$episode_body" "$base/v1/libraries/$FECHNER_LIBRARY/episodes"
+  echo
+done | python3 -c 'import json, sys; [print(json.loads(l)["episode"]) for l in sys.stdin if l.strip()]' >"$EPISODES"
+
+# run NAME CONNECTIONS [wrk args…]: runs wrk, keeps its output in $work/NAME.txt.
 run() {
-  local name="$1"
-  shift
-  echo "wrk: $name (${THREADS} threads, ${CONNECTIONS} connections, ${DURATION} s)" >&2
-  timeout "$((DURATION + 30))" wrk --threads "$THREADS" --connections "$CONNECTIONS" \
+  local name="$1" conns="$2"
+  shift 2
+  echo "wrk: $name (${THREADS} threads, ${conns} connections, ${DURATION} s)" >&2
+  timeout "$((DURATION + 30))" wrk --threads "$THREADS" --connections "$conns" \
     --duration "${DURATION}s" --timeout 5s --latency "$@" >"$work/$name.txt"
 }
 
@@ -110,11 +138,15 @@ field() {
   esac
 }
 
-run healthz "$base/healthz"
-run decide --script "$here/decide.lua" "$base"
-run decide-new-horizon --script "$here/decide-new-horizon.lua" "$base"
+load_before="$(cut -d' ' -f1-3 /proc/loadavg)"
+names=(healthz decide decide-new-horizon episode-step batch)
+run healthz "$CONNECTIONS" "$base/healthz"
+run decide "$CONNECTIONS" --script "$here/decide.lua" "$base"
+run decide-new-horizon "$CONNECTIONS" --script "$here/decide-new-horizon.lua" "$base"
+run episode-step "$CONNECTIONS" --script "$here/episode-step.lua" "$base"
+run batch "$BATCH_CONNECTIONS" --script "$here/decide-batch.lua" "$base"
 
-for name in healthz decide decide-new-horizon; do
+for name in "${names[@]}"; do
   if [[ -z "$(field "$name" rps)" ]]; then
     echo "could not read wrk's output for $name:" >&2
     cat "$work/$name.txt" >&2
@@ -125,26 +157,38 @@ done
 base_rps="$(field healthz rps)"
 base_p99="$(field healthz p99)"
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { if (b + 0 == 0 || a == "nan" || b == "nan") print "n/a"; else printf "%.2f", a / b }'; }
+# meets VALUE OP LIMIT: "yes" or "no".
+meets() { awk -v a="$1" -v op="$2" -v b="$3" 'BEGIN { if (a == "n/a" || a == "nan") print "n/a"; else if (op == ">=" ? a + 0 >= b + 0 : a + 0 < b + 0) print "yes"; else print "no" }'; }
 
 echo
-echo "fechner serve, loopback, wrk ${THREADS} threads, ${CONNECTIONS} connections, ${DURATION} s, library ${FECHNER_LIBRARY}"
+echo "fechner serve, loopback, wrk ${THREADS} threads, ${CONNECTIONS} connections (batch: ${BATCH_CONNECTIONS}), ${DURATION} s, library ${FECHNER_LIBRARY} (${n_policies} policies, ${n_states} states), $(nproc) cores, load average before: ${load_before}"
 echo
-echo "| endpoint | requests/s | p50 (ms) | p99 (ms) | req/s ÷ /healthz | p99 ÷ /healthz p99 | errors |"
-echo "|---|---:|---:|---:|---:|---:|---:|"
+echo "| endpoint | requests/s | p50 (ms) | p99 (ms) | req/s ÷ /healthz | p99 ÷ /healthz p99 | target | met | errors |"
+echo "|---|---:|---:|---:|---:|---:|---|---|---:|"
 status=0
-for name in healthz decide decide-new-horizon; do
-  case "$name" in
-    healthz) label="GET /healthz" ;;
-    decide) label="POST decide (one spec)" ;;
-    decide-new-horizon) label="POST decide (new horizon each request)" ;;
-  esac
+for name in "${names[@]}"; do
   rps="$(field "$name" rps)"
   p99="$(field "$name" p99)"
   errors="$(field "$name" errors)"
+  r="$(ratio "$rps" "$base_rps")"
+  case "$name" in
+    healthz) label="GET /healthz"; target="(floor)"; met="" ;;
+    decide) label="POST decide (one spec)"; target="≥ 0.7× /healthz"; met="$(meets "$r" ">=" 0.7)" ;;
+    decide-new-horizon) label="POST decide (new horizon each request)"; target="≥ 0.5×"; met="$(meets "$r" ">=" 0.5)" ;;
+    episode-step) label="POST episode step (${EPISODE_COUNT} episodes)"; target="≥ 0.5×"; met="$(meets "$r" ">=" 0.5)" ;;
+    batch)
+      evals="$(awk -v r="$rps" -v i="$BATCH_ITEMS" -v p="$n_policies" 'BEGIN { printf "%.0f", r * i * p }')"
+      label="POST decide/batch (${BATCH_ITEMS} items; $(awk -v r="$rps" -v i="$BATCH_ITEMS" 'BEGIN { printf "%.0f", r * i }') items/s, ${evals} evaluations/s)"
+      target="≥ 5e6 evaluations/s"; met="$(meets "$evals" ">=" 5000000)" ;;
+  esac
   [[ "$errors" == 0 ]] || status=1
-  printf '| %s | %.0f | %s | %s | %s | %s | %s |\n' "$label" "$rps" "$(field "$name" p50)" "$p99" \
-    "$(ratio "$rps" "$base_rps")" "$(ratio "$p99" "$base_p99")" "$errors"
+  printf '| %s | %.0f | %s | %s | %s | %s | %s | %s | %s |\n' "$label" "$rps" "$(field "$name" p50)" "$p99" \
+    "$r" "$(ratio "$p99" "$base_p99")" "$target" "$met" "$errors"
 done
+echo
+decide_p99="$(field decide p99)"
+echo "p99 of decide at ${CONNECTIONS} connections: ${decide_p99} ms (target < 2 ms: $(meets "$decide_p99" "<" 2)); /healthz's own p99 is ${base_p99} ms, so host jitter alone is $(meets "$base_p99" "<" 2 | sed 's/yes/within/;s/no/above/') the target; ratio $(ratio "$decide_p99" "$base_p99")"
+echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
 if [[ "$status" != 0 ]]; then
   echo >&2
   echo "some requests failed (non-2xx responses or socket errors); wrk's output is above in the table's errors column" >&2
