@@ -614,7 +614,7 @@ impl Library {
             Some(g) => g,
             None => self.samples(state, policy),
         };
-        row.iter().zip(weights).map(|(x, w)| x * w).sum()
+        dot(row, weights)
     }
 
     /// The Laplace samples `V_γj`, j = 1..m, of `policy` at `state`.
@@ -702,6 +702,24 @@ impl Library {
         let start = (policy * n + state) * h;
         t.g.get(start..start + h)
     }
+}
+
+/// `Σ a_i b_i` over the common length, in four interleaved partial sums so
+/// that the compiler can keep them in vector registers (a plain `sum()` is one
+/// dependent chain of additions).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// Whether `path` names a safetensors file (by its extension).

@@ -33,7 +33,7 @@
 //! - mixture: `Σ w·F_term`.
 //! - `k = "exact"` (U ≡ 1): `F(τ) = f(τ)·[τ ≤ D]`.
 
-use super::discount::{Discount, Order};
+use super::discount::{Discount, Order, MAX_K};
 use super::special::{exp_integral_e1, ln_poisson_pmf, poisson_cdf_pair, stirling_error};
 use std::f64::consts::PI;
 use std::sync::OnceLock;
@@ -244,17 +244,79 @@ fn tail_pair(k: u32, tau: f64, b: f64) -> (f64, f64) {
     poisson_cdf_pair(u64::from(k) - 1, f64::from(k) * tau / b)
 }
 
+/// [`tail_pair`] that skips the Poisson sum where `x = kτ/b` lies outside
+/// `(x_lo, x_hi)` of [`saturation_bounds`]: there the pair is within e^{−42}
+/// of `(1, 0)` (x ≤ x_lo) or `(0, 1)` (x ≥ x_hi).
+fn saturated_tail_pair(k: u32, tau: f64, b: f64, (x_lo, x_hi): (f64, f64)) -> (f64, f64) {
+    if b <= 0.0 {
+        return (0.0, 1.0);
+    }
+    let x = f64::from(k) * tau / b;
+    if x <= x_lo {
+        (1.0, 0.0)
+    } else if x >= x_hi {
+        (0.0, 1.0)
+    } else if let Some(below) = poisson_cdf_horner(k - 1, x) {
+        (below, 1.0 - below)
+    } else {
+        poisson_cdf_pair(u64::from(k) - 1, x)
+    }
+}
+
+/// Largest n for which [`poisson_cdf_horner`] answers: 1/n! stays a normal
+/// f64 and `Σ xⁱ/i!` ≤ eˣ cannot overflow for the x it is used at.
+const HORNER_MAX_N: u32 = 160;
+
+/// `P[Poisson(x) ≤ n] = e^{−x} Σ_{i≤n} xⁱ/i!` by Horner's rule on a table of
+/// 1/i!: n + 1 fused steps and one exp, against a tail sum whose every term
+/// needs a division. All terms are positive, so the result has a relative
+/// error of a few n·ε, about 1e-14 absolute at worst: the accuracy the
+/// window weights need (differences of values near 1). `None` for n above
+/// [`HORNER_MAX_N`] or x outside (0, 600].
+fn poisson_cdf_horner(n: u32, x: f64) -> Option<f64> {
+    static INV_FACTORIAL: OnceLock<Vec<f64>> = OnceLock::new();
+    if n > HORNER_MAX_N || !(x > 0.0 && x <= 600.0) {
+        return None;
+    }
+    let table = INV_FACTORIAL.get_or_init(|| {
+        let mut t = Vec::with_capacity(HORNER_MAX_N as usize + 1);
+        let mut f = 1.0f64;
+        for i in 0..=HORNER_MAX_N {
+            if i > 0 {
+                f /= f64::from(i);
+            }
+            t.push(f);
+        }
+        t
+    });
+    let coeffs = table.get(..=n as usize)?;
+    let sum = coeffs.iter().rev().fold(0.0f64, |acc, &c| acc.mul_add(x, c));
+    Some((sum * (-x).exp()).clamp(0.0, 1.0))
+}
+
 /// `F = P[a < T* ≤ b]` for every τ; zero when `b ≤ max(a, 0)`.
+///
+/// `P[T* ≤ b]` falls with τ, and once `kτ/b` passes x_hi of
+/// [`saturation_bounds`] it is below e^{−42}, and so is F, from there to H:
+/// the rest is 0 without evaluating it. Where `kτ/b` (and `kτ/a`) are below
+/// x_lo, the Poisson sums are skipped too. A horizon T ≪ H, or T ≫ H, costs
+/// far less than H tail sums.
 fn window_into(a: f64, b: f64, k: u32, out: &mut [f64]) {
     let a = a.max(0.0);
     if b.is_nan() || b <= a {
         out.fill(0.0);
         return;
     }
+    let bounds = saturation_bounds_cached(k);
+    let kf = f64::from(k);
     for (i, o) in out.iter_mut().enumerate() {
         let tau = (i + 1) as f64;
-        let (below_b, above_b) = tail_pair(k, tau, b);
-        let (below_a, above_a) = tail_pair(k, tau, a);
+        if b.is_finite() && kf * tau / b >= bounds.1 {
+            out[i..].fill(0.0);
+            return;
+        }
+        let (below_b, above_b) = saturated_tail_pair(k, tau, b, bounds);
+        let (below_a, above_a) = saturated_tail_pair(k, tau, a, bounds);
         // P[T* ≤ b] − P[T* ≤ a] = P[T* > a] − P[T* > b]; take the pair of
         // smaller magnitude for the better absolute accuracy.
         let v = if below_b <= 0.5 {
@@ -446,6 +508,21 @@ const NEGLIGIBLE_LOG: f64 = 42.0;
 /// (x < a), solved for `bd0(n, x) = 42` by bisection. x_lo = 0 when there is
 /// no such x (n = 0).
 fn saturation_bounds(k: u32) -> (f64, f64) {
+    saturation_bounds_cached(k)
+}
+
+/// [`saturation_bounds`], worked out once per k up to [`MAX_K`] (a bisection
+/// of 400 `bd0` evaluations, too dear to repeat per request).
+fn saturation_bounds_cached(k: u32) -> (f64, f64) {
+    const CACHED: usize = MAX_K as usize + 1;
+    static TABLE: [OnceLock<(f64, f64)>; CACHED] = [const { OnceLock::new() }; CACHED];
+    match TABLE.get(k as usize) {
+        Some(cell) => *cell.get_or_init(|| compute_saturation_bounds(k)),
+        None => compute_saturation_bounds(k),
+    }
+}
+
+fn compute_saturation_bounds(k: u32) -> (f64, f64) {
     let n = f64::from(k) - 1.0;
     let solve = |mut inside: f64, mut outside: f64| {
         for _ in 0..200 {
@@ -975,6 +1052,23 @@ mod tests {
             }
         }
         println!("largest quadrature difference: {worst:e}");
+    }
+
+    #[test]
+    fn horner_poisson_cdf_matches_the_tail_sums() {
+        for n in [0u32, 1, 2, 5, 29, 30, 99, 160] {
+            for i in 1..=400 {
+                let x = f64::from(i) * 0.75;
+                let want = super::super::special::poisson_cdf(u64::from(n), x);
+                let got = poisson_cdf_horner(n, x).unwrap_or(f64::NAN);
+                assert!(
+                    (got - want).abs() <= 1e-13,
+                    "n = {n}, x = {x}: {got} vs {want}"
+                );
+            }
+        }
+        assert_eq!(poisson_cdf_horner(HORNER_MAX_N + 1, 1.0), None);
+        assert_eq!(poisson_cdf_horner(3, 601.0), None);
     }
 
     #[test]
