@@ -1,6 +1,7 @@
 //! Benchmarks of the core: building a large library, and computing one
 //! decision from a loaded library (with the (spec, k) weights cached, and
-//! with weights computed afresh as for a spec never seen before).
+//! with weights computed afresh as for a spec never seen before, or for an
+//! episode's shifted spec), and a batch of 1000 decisions.
 //!
 //! Run with `cargo bench --bench core`.
 
@@ -98,6 +99,37 @@ fn bench_decide(c: &mut Criterion) {
             },
             BatchSize::SmallInput,
         )
+    });
+    // An episode step: a 200-step horizon shifted to step t = 1..199 (a new
+    // key per t), weights computed as on a cache miss, then the decision.
+    let episode = Discount::Horizon {
+        steps: 200.0,
+        deadline: None,
+    };
+    let mut t = 0u64;
+    group.bench_function("episode_step_shifted_weights_and_decide", |b| {
+        b.iter(|| {
+            t = t % 199 + 1;
+            let spec = episode.shifted(black_box(t));
+            let w = lib.weights(&spec, k).unwrap_or_default();
+            lib.decide(start, k, &w, None)
+        })
+    });
+    // A batch of 1000 decisions at cycling states with cached weights:
+    // 1000 × 5 policy evaluations.
+    let n = lib.n_states();
+    group.throughput(criterion::Throughput::Elements(
+        1000 * lib.policies.len() as u64,
+    ));
+    group.bench_function("batch_1000_cached_weights", |b| {
+        b.iter(|| {
+            let mut chosen = 0usize;
+            for i in 0..1000 {
+                let d = lib.decide(black_box(i % n), k, &weights, None);
+                chosen += d.chosen.unwrap_or(0);
+            }
+            chosen
+        })
     });
     group.finish();
 }
