@@ -94,6 +94,23 @@ fn prepare_subset(lib: &Library, names: Option<&[String]>) -> Result<Option<Vec<
     Ok(Some(idx))
 }
 
+/// The weights of `(discount, k)` on `loaded`, from the cache.
+fn cached_weights(
+    state: &AppState,
+    loaded: &LoadedLibrary,
+    k: Order,
+    discount: Discount,
+) -> Result<Arc<[f64]>, ApiError> {
+    let key = WeightKey {
+        library: loaded.uid,
+        k,
+        discount,
+    };
+    Ok(state
+        .cache()
+        .get_or_compute(key, |d, k| loaded.lib.weights(d, k))?)
+}
+
 /// The decision at a resolved state, with cached weights.
 pub fn decide_prepared(
     state: &AppState,
@@ -103,15 +120,50 @@ pub fn decide_prepared(
     discount: Discount,
     subset: Option<&[usize]>,
 ) -> Result<Decision, ApiError> {
-    let key = WeightKey {
-        library: loaded.uid,
-        k,
-        discount,
-    };
-    let weights = state
-        .cache()
-        .get_or_compute(key, |d, k| loaded.lib.weights(d, k))?;
+    let weights = cached_weights(state, loaded, k, discount)?;
     let decision = loaded.lib.decide(s, k, &weights, subset);
+    loaded.decisions.record(decision.chosen);
+    Ok(decision)
+}
+
+/// The last `(discount, k)` of a batch that was answered, as sent, with its
+/// order and weights: batches mostly repeat one spec, and an item whose
+/// `discount` and `k` equal the previous item's needs neither their parse
+/// nor a cache lookup.
+struct LastSpec {
+    discount: Value,
+    k: Option<Value>,
+    order: Order,
+    weights: Arc<[f64]>,
+}
+
+/// [`decide_request`] for a batch item, reusing `last` when the item's spec
+/// is the same JSON.
+fn decide_batch_item(
+    state: &AppState,
+    loaded: &LoadedLibrary,
+    req: DecideRequest,
+    last: &mut Option<LastSpec>,
+) -> Result<Decision, ApiError> {
+    let lib = &loaded.lib;
+    let s = resolve_state(lib, &req.state)?;
+    let (order, weights) = match last {
+        Some(l) if l.discount == req.discount && l.k == req.k => (l.order, Arc::clone(&l.weights)),
+        _ => {
+            let discount = Discount::from_json(&req.discount, "discount")?;
+            let order = prepare_k(lib, req.k.as_ref())?;
+            let weights = cached_weights(state, loaded, order, discount)?;
+            *last = Some(LastSpec {
+                discount: req.discount,
+                k: req.k,
+                order,
+                weights: Arc::clone(&weights),
+            });
+            (order, weights)
+        }
+    };
+    let subset = prepare_subset(lib, req.policies.as_deref())?;
+    let decision = lib.decide(s, order, &weights, subset.as_deref());
     loaded.decisions.record(decision.chosen);
     Ok(decision)
 }
@@ -186,6 +238,7 @@ fn run_batch(
     loaded: &Arc<LoadedLibrary>,
     requests: Vec<Value>,
 ) -> Result<Vec<u8>, ApiError> {
+    let mut last = None;
     let items: Vec<BatchItem> = requests
         .into_iter()
         .enumerate()
@@ -195,7 +248,7 @@ fn run_batch(
                 Err(e) => Outcome::Failed(
                     ApiError::invalid(format!("requests[{i}]"), e.to_string()).problem(),
                 ),
-                Ok(req) => match decide_request(state, loaded, &req) {
+                Ok(req) => match decide_batch_item(state, loaded, req, &mut last) {
                     Ok(d) => Outcome::Decided(d),
                     Err(e) => Outcome::Failed(e.problem()),
                 },
