@@ -207,6 +207,9 @@ impl Library {
     /// The file's name and the first problem.
     pub fn load(path: &Path) -> Result<Library, LibraryError> {
         let source = path.display().to_string();
+        if is_safetensors(path) {
+            return Library::from_safetensors_file(path, &source);
+        }
         let bytes = std::fs::read(path).map_err(|e| LibraryError {
             source: source.clone(),
             problem: format!("cannot read: {e}"),

@@ -20,6 +20,7 @@ use crate::maths::policy::Action;
 use serde::Deserialize;
 use serde_json::{json, Map, Value};
 use std::io::Write;
+use std::path::Path;
 
 /// Largest header accepted (the metadata holds the model: allow 100 MiB).
 const MAX_HEADER: u64 = 100 << 20;
@@ -83,61 +84,115 @@ impl Dtype {
     }
 }
 
-struct Tensor<'a> {
+struct Tensor {
     dtype: Dtype,
     shape: Vec<usize>,
-    bytes: &'a [u8],
+    /// Byte range in the data section.
+    begin: usize,
+    end: usize,
 }
 
-impl Tensor<'_> {
-    fn floats(&self) -> Vec<f64> {
-        match self.dtype {
-            Dtype::F64 => self
-                .bytes
-                .chunks_exact(8)
-                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
-                .collect(),
-            Dtype::F32 => self
-                .bytes
-                .chunks_exact(4)
-                .map(|c| f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]])))
-                .collect(),
-            Dtype::I32 => self
-                .bytes
-                .chunks_exact(4)
-                .map(|c| f64::from(i32::from_le_bytes([c[0], c[1], c[2], c[3]])))
-                .collect(),
+/// Bytes read per step when tensors are streamed from a file (a multiple of 8).
+const CHUNK: usize = 1 << 20;
+
+/// Where tensor bytes come from: a slice of the whole file, or the file
+/// itself, read tensor by tensor in chunks (so that the file is never held in
+/// memory beside the arrays made from it).
+enum Data<'a> {
+    Slice(&'a [u8]),
+    File {
+        file: std::fs::File,
+        /// Offset of the data section in the file.
+        start: u64,
+        buf: Vec<u8>,
+    },
+}
+
+impl Data<'_> {
+    /// Calls `f` on the tensor's bytes, in order, in pieces whose lengths are
+    /// multiples of 8.
+    fn each_chunk(&mut self, t: &Tensor, mut f: impl FnMut(&[u8])) -> Result<(), String> {
+        match self {
+            Data::Slice(data) => {
+                f(data.get(t.begin..t.end).unwrap_or(&[]));
+                Ok(())
+            }
+            Data::File { file, start, buf } => {
+                use std::io::{Read, Seek, SeekFrom};
+                file.seek(SeekFrom::Start(*start + t.begin as u64))
+                    .map_err(|e| format!("cannot read: {e}"))?;
+                let mut left = t.end - t.begin;
+                buf.resize(CHUNK, 0);
+                while left > 0 {
+                    let n = left.min(CHUNK);
+                    file.read_exact(&mut buf[..n])
+                        .map_err(|e| format!("cannot read: {e}"))?;
+                    f(&buf[..n]);
+                    left -= n;
+                }
+                Ok(())
+            }
         }
     }
-    fn ints(&self) -> Vec<i32> {
-        self.bytes
-            .chunks_exact(4)
-            .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect()
+
+    /// The tensor as f64s, and whether all are finite.
+    fn floats(&mut self, t: &Tensor) -> Result<(Vec<f64>, bool), String> {
+        let mut out = Vec::with_capacity((t.end - t.begin) / t.dtype.size());
+        let dtype = t.dtype;
+        self.each_chunk(t, |b| match dtype {
+            Dtype::F64 => out.extend(b.chunks_exact(8).map(|c| {
+                f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])
+            })),
+            Dtype::F32 => out.extend(
+                b.chunks_exact(4)
+                    .map(|c| f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]]))),
+            ),
+            Dtype::I32 => out.extend(
+                b.chunks_exact(4)
+                    .map(|c| f64::from(i32::from_le_bytes([c[0], c[1], c[2], c[3]]))),
+            ),
+        })?;
+        let finite = out.iter().fold(true, |ok, x| ok & x.is_finite());
+        Ok((out, finite))
+    }
+
+    fn ints(&mut self, t: &Tensor) -> Result<Vec<i32>, String> {
+        let mut out = Vec::with_capacity((t.end - t.begin) / 4);
+        self.each_chunk(t, |b| {
+            out.extend(
+                b.chunks_exact(4)
+                    .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]])),
+            )
+        })?;
+        Ok(out)
     }
 }
 
 /// Tensors by name, in header order.
-type Named<'a> = Vec<(String, Tensor<'a>)>;
+type Named = Vec<(String, Tensor)>;
 
-/// Parses the header and slices every tensor, checking dtypes, shapes
-/// against sizes, and byte ranges (inside the data, not overlapping).
-fn parse(bytes: &[u8]) -> Result<(Map<String, Value>, Named<'_>), String> {
-    let len_bytes: [u8; 8] = bytes
+/// The header length from the first 8 bytes, checked against the file's
+/// length.
+fn header_len(first: &[u8], file_len: u64) -> Result<usize, String> {
+    let len_bytes: [u8; 8] = first
         .get(..8)
         .and_then(|b| b.try_into().ok())
         .ok_or("not a safetensors file: shorter than its 8-byte header length")?;
     let header_len = u64::from_le_bytes(len_bytes);
-    if header_len > MAX_HEADER || header_len > (bytes.len() - 8) as u64 {
+    if header_len > MAX_HEADER || header_len > file_len.saturating_sub(8) {
         return Err(format!(
-            "not a safetensors file: header length {header_len} exceeds the file ({} bytes)",
-            bytes.len()
+            "not a safetensors file: header length {header_len} exceeds the file ({file_len} bytes)"
         ));
     }
-    let header_end = 8 + header_len as usize;
-    let header: Map<String, Value> = serde_json::from_slice(&bytes[8..header_end])
+    usize::try_from(header_len).map_err(|e| format!("not a safetensors file: {e}"))
+}
+
+/// Parses the header and locates every tensor, checking dtypes, shapes
+/// against sizes, and byte ranges (inside the `data_len` bytes of data, not
+/// overlapping).
+fn parse(header_bytes: &[u8], data_len: usize) -> Result<(Map<String, Value>, Named), String> {
+    let header: Map<String, Value> = serde_json::from_slice(header_bytes)
         .map_err(|e| format!("bad safetensors header: {e}"))?;
-    let data = &bytes[header_end..];
     let mut metadata = Map::new();
     let mut tensors = Vec::new();
     let mut ranges: Vec<(usize, usize, String)> = Vec::new();
@@ -175,10 +230,9 @@ fn parse(bytes: &[u8]) -> Result<(Map<String, Value>, Named<'_>), String> {
             .collect::<Option<_>>()
             .ok_or_else(|| fail("data_offsets must be non-negative integers"))?;
         let (begin, end) = (offsets[0], offsets[1]);
-        if begin > end || end > data.len() {
+        if begin > end || end > data_len {
             return Err(fail(&format!(
-                "data_offsets [{begin}, {end}] fall outside the data ({} bytes)",
-                data.len()
+                "data_offsets [{begin}, {end}] fall outside the data ({data_len} bytes)"
             )));
         }
         let count = shape
@@ -198,7 +252,8 @@ fn parse(bytes: &[u8]) -> Result<(Map<String, Value>, Named<'_>), String> {
             Tensor {
                 dtype,
                 shape,
-                bytes: &data[begin..end],
+                begin,
+                end,
             },
         ));
     }
@@ -211,7 +266,7 @@ fn parse(bytes: &[u8]) -> Result<(Map<String, Value>, Named<'_>), String> {
     Ok((metadata, tensors))
 }
 
-fn take<'a>(tensors: &mut Vec<(String, Tensor<'a>)>, name: &str) -> Option<Tensor<'a>> {
+fn take(tensors: &mut Named, name: &str) -> Option<Tensor> {
     let i = tensors.iter().position(|(n, _)| n == name)?;
     Some(tensors.swap_remove(i).1)
 }
@@ -250,7 +305,58 @@ impl Library {
             source: source.to_string(),
             problem,
         };
-        let (metadata, mut tensors) = parse(bytes).map_err(fail)?;
+        let n = header_len(bytes, bytes.len() as u64).map_err(fail)?;
+        let header = bytes.get(8..8 + n).unwrap_or(&[]);
+        let data = bytes.get(8 + n..).unwrap_or(&[]);
+        Library::from_safetensors_parts(header, data.len(), Data::Slice(data), source)
+    }
+
+    /// Loads a safetensors library file, reading each tensor from the file
+    /// straight into the library's arrays (the file is never in memory whole).
+    ///
+    /// # Errors
+    /// As [`Library::from_safetensors_slice`], and failures to read.
+    pub fn from_safetensors_file(path: &Path, source: &str) -> Result<Library, super::LibraryError> {
+        use std::io::Read;
+        let fail = |problem: String| super::LibraryError {
+            source: source.to_string(),
+            problem,
+        };
+        let mut file = std::fs::File::open(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+        let file_len = file
+            .metadata()
+            .map_err(|e| fail(format!("cannot read: {e}")))?
+            .len();
+        let mut first = [0u8; 8];
+        let got = file
+            .read(&mut first)
+            .map_err(|e| fail(format!("cannot read: {e}")))?;
+        let n = header_len(&first[..got], file_len).map_err(fail)?;
+        let mut header = vec![0u8; n];
+        file.read_exact(&mut header)
+            .map_err(|e| fail(format!("cannot read: {e}")))?;
+        let start = 8 + n as u64;
+        let data_len = usize::try_from(file_len - start)
+            .map_err(|e| fail(format!("cannot read: {e}")))?;
+        let data = Data::File {
+            file,
+            start,
+            buf: Vec::new(),
+        };
+        Library::from_safetensors_parts(&header, data_len, data, source)
+    }
+
+    fn from_safetensors_parts(
+        header: &[u8],
+        data_len: usize,
+        mut data: Data<'_>,
+        source: &str,
+    ) -> Result<Library, super::LibraryError> {
+        let fail = |problem: String| super::LibraryError {
+            source: source.to_string(),
+            problem,
+        };
+        let (metadata, mut tensors) = parse(header, data_len).map_err(fail)?;
         let meta_text = metadata
             .get("fechner")
             .and_then(Value::as_str)
@@ -287,19 +393,20 @@ impl Library {
         if let Some((name, _)) = tensors.first() {
             return Err(fail(format!("unknown tensor {name:?}")));
         }
-        let values = values_t.floats();
-        let finite = |xs: &[f64], what: &str| {
-            if xs.iter().all(|x| x.is_finite()) {
-                Ok(())
+        let finite = |(xs, ok): (Vec<f64>, bool), what: &str| {
+            if ok {
+                Ok(xs)
             } else {
                 Err(fail(format!("tensor {what:?}: numbers must be finite")))
             }
         };
-        finite(&values, "values")?;
-        let gammas = gammas_t.floats();
-        finite(&gammas, "gammas")?;
-        let actions = actions_t.ints();
-        let probs = probs_t.map(|t| t.floats());
+        let gammas = finite(data.floats(&gammas_t).map_err(fail)?, "gammas")?;
+        let values = finite(data.floats(&values_t).map_err(fail)?, "values")?;
+        let actions = data.ints(&actions_t).map_err(fail)?;
+        let probs = match &probs_t {
+            Some(t) => Some(data.floats(t).map_err(fail)?.0),
+            None => None,
+        };
         let policies = meta
             .policies
             .into_iter()
@@ -332,8 +439,7 @@ impl Library {
             .collect();
         let timelines = match timelines_t {
             Some(t) => {
-                let g = t.floats();
-                finite(&g, "timelines")?;
+                let g = finite(data.floats(&t).map_err(fail)?, "timelines")?;
                 Some(RawTimelines {
                     horizon: h,
                     g: Flat3 {
