@@ -5,7 +5,8 @@
 #
 # Usage: bench/peer.sh
 # Environment: THREADS (2), CONNECTIONS (64), DURATION (seconds, 10), PEER_VENV
-#              (a directory for the venv; default bench/peer/.venv), CARGO_TARGET_DIR.
+#              (a directory for the venv; default bench/peer/.venv), CARGO_TARGET_DIR,
+#              SKIP_BUILD (unset).
 set -euo pipefail
 
 THREADS="${THREADS:-2}"
@@ -26,8 +27,10 @@ if [[ ! -x "$venv/bin/uvicorn" ]]; then
   "$venv/bin/pip" install --quiet --disable-pip-version-check fastapi uvicorn numpy scipy
 fi
 
-echo "building the release binary" >&2
-(cd "$repo" && cargo build --release --quiet)
+if [[ -z "${SKIP_BUILD:-}" ]]; then
+  echo "building the release binary" >&2
+  (cd "$repo" && cargo build --release --quiet)
+fi
 target_dir="${CARGO_TARGET_DIR:-$repo/target}"
 [[ "$target_dir" = /* ]] || target_dir="$repo/$target_dir"
 bin="$target_dir/release/fechner"
