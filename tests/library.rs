@@ -204,8 +204,11 @@ fn decision_values_are_weighted_sums() {
             let d = lib.decide(s, k, &w, None);
             for &(p, v) in &d.values {
                 let g = lib.exact_timeline(s, p).unwrap();
+                // The order of summation is the library's choice: equal to
+                // rounding, not bit for bit.
                 let want: f64 = g.iter().zip(&w).map(|(g, w)| g * w).sum();
-                assert_eq!(v, want);
+                let scale: f64 = g.iter().zip(&w).map(|(g, w)| (g * w).abs()).sum();
+                assert!((v - want).abs() <= 1e-14 * scale, "{v} vs {want}");
             }
         }
     }

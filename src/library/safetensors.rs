@@ -140,9 +140,10 @@ impl Data<'_> {
         let mut out = Vec::with_capacity((t.end - t.begin) / t.dtype.size());
         let dtype = t.dtype;
         self.each_chunk(t, |b| match dtype {
-            Dtype::F64 => out.extend(b.chunks_exact(8).map(|c| {
-                f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])
-            })),
+            Dtype::F64 => out.extend(
+                b.chunks_exact(8)
+                    .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])),
+            ),
             Dtype::F32 => out.extend(
                 b.chunks_exact(4)
                     .map(|c| f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]]))),
@@ -191,8 +192,8 @@ fn header_len(first: &[u8], file_len: u64) -> Result<usize, String> {
 /// against sizes, and byte ranges (inside the `data_len` bytes of data, not
 /// overlapping).
 fn parse(header_bytes: &[u8], data_len: usize) -> Result<(Map<String, Value>, Named), String> {
-    let header: Map<String, Value> = serde_json::from_slice(header_bytes)
-        .map_err(|e| format!("bad safetensors header: {e}"))?;
+    let header: Map<String, Value> =
+        serde_json::from_slice(header_bytes).map_err(|e| format!("bad safetensors header: {e}"))?;
     let mut metadata = Map::new();
     let mut tensors = Vec::new();
     let mut ranges: Vec<(usize, usize, String)> = Vec::new();
@@ -316,7 +317,10 @@ impl Library {
     ///
     /// # Errors
     /// As [`Library::from_safetensors_slice`], and failures to read.
-    pub fn from_safetensors_file(path: &Path, source: &str) -> Result<Library, super::LibraryError> {
+    pub fn from_safetensors_file(
+        path: &Path,
+        source: &str,
+    ) -> Result<Library, super::LibraryError> {
         use std::io::Read;
         let fail = |problem: String| super::LibraryError {
             source: source.to_string(),
@@ -336,8 +340,8 @@ impl Library {
         file.read_exact(&mut header)
             .map_err(|e| fail(format!("cannot read: {e}")))?;
         let start = 8 + n as u64;
-        let data_len = usize::try_from(file_len - start)
-            .map_err(|e| fail(format!("cannot read: {e}")))?;
+        let data_len =
+            usize::try_from(file_len - start).map_err(|e| fail(format!("cannot read: {e}")))?;
         let data = Data::File {
             file,
             start,
@@ -489,7 +493,8 @@ impl Library {
             self.gammas.len(),
             self.actions.len(),
         );
-        let doc = serde_json::to_string(&super::MetadataView(self)).map_err(std::io::Error::other)?;
+        let doc =
+            serde_json::to_string(&super::MetadataView(self)).map_err(std::io::Error::other)?;
         let stochastic = self.policies.iter().any(|pol| {
             pol.actions
                 .iter()

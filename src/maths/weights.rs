@@ -290,7 +290,10 @@ fn poisson_cdf_horner(n: u32, x: f64) -> Option<f64> {
         t
     });
     let coeffs = table.get(..=n as usize)?;
-    let sum = coeffs.iter().rev().fold(0.0f64, |acc, &c| acc.mul_add(x, c));
+    let sum = coeffs
+        .iter()
+        .rev()
+        .fold(0.0f64, |acc, &c| acc.mul_add(x, c));
     Some((sum * (-x).exp()).clamp(0.0, 1.0))
 }
 
