@@ -612,6 +612,8 @@ impl Library {
     }
 
     /// The value of `policy` at `state` for weights from [`Library::weights`].
+    /// Weights shorter than the row count as 0 past their end (so trailing
+    /// zeros may be dropped).
     pub fn value(&self, state: usize, policy: usize, weights: &[f64]) -> f64 {
         let row = match self.exact_timeline(state, policy) {
             Some(g) => g,
@@ -709,7 +711,9 @@ impl Library {
 
 /// `Σ a_i b_i` over the common length, in four interleaved partial sums so
 /// that the compiler can keep them in vector registers (a plain `sum()` is one
-/// dependent chain of additions).
+/// dependent chain of additions). Term i always goes to partial sum i mod 4,
+/// so trailing zero weights change no bit of the result: the server's
+/// trimmed weights and `fechner decide`'s full ones give the same value.
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
@@ -721,8 +725,34 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
             acc[i] += x[i] * y[i];
         }
     }
-    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+    for (i, (x, y)) in ra.iter().zip(rb).enumerate() {
+        acc[i] += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
+#[cfg(test)]
+mod dot_tests {
+    use super::dot;
+
+    /// Trailing zero weights leave every bit of the value as it was.
+    #[test]
+    fn trailing_zeros_change_nothing() {
+        let g: Vec<f64> = (0..37).map(|i| 1.0 / f64::from(i + 3)).collect();
+        let w: Vec<f64> = (0..37)
+            .map(|i| {
+                if i < 22 {
+                    0.1 * f64::from(i) + 0.37
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let full = dot(&g, &w);
+        for len in 22..=37 {
+            assert_eq!(dot(&g, &w[..len]).to_bits(), full.to_bits(), "len {len}");
+        }
+    }
 }
 
 /// Whether `path` names a safetensors file (by its extension).

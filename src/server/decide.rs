@@ -106,9 +106,19 @@ fn cached_weights(
         k,
         discount,
     };
-    Ok(state
-        .cache()
-        .get_or_compute(key, |d, k| loaded.lib.weights(d, k))?)
+    Ok(state.cache().get_or_compute(key, |d, k| {
+        loaded.lib.weights(d, k).map(without_trailing_zeros)
+    })?)
+}
+
+/// Weights with their trailing zeros dropped: a value is a dot product over
+/// the weights' length (see [`Library::value`]), so a horizon of T steps
+/// reads about 4T of the H timeline entries (past that its weights are
+/// exactly 0), not all of them.
+fn without_trailing_zeros(mut w: Vec<f64>) -> Vec<f64> {
+    let len = w.iter().rposition(|&x| x != 0.0).map_or(0, |i| i + 1);
+    w.truncate(len);
+    w
 }
 
 /// The decision at a resolved state, with cached weights.
