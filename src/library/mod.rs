@@ -211,6 +211,9 @@ impl Library {
     /// The file's name and the first problem.
     pub fn load(path: &Path) -> Result<Library, LibraryError> {
         let source = path.display().to_string();
+        if is_safetensors(path) {
+            return Library::from_safetensors_file(path, &source);
+        }
         let bytes = std::fs::read(path).map_err(|e| LibraryError {
             source: source.clone(),
             problem: format!("cannot read: {e}"),
@@ -608,12 +611,14 @@ impl Library {
     }
 
     /// The value of `policy` at `state` for weights from [`Library::weights`].
+    /// Weights shorter than the row count as 0 past their end (so trailing
+    /// zeros may be dropped).
     pub fn value(&self, state: usize, policy: usize, weights: &[f64]) -> f64 {
         let row = match self.exact_timeline(state, policy) {
             Some(g) => g,
             None => self.samples(state, policy),
         };
-        row.iter().zip(weights).map(|(x, w)| x * w).sum()
+        dot(row, weights)
     }
 
     /// The Laplace samples `V_γj`, j = 1..m, of `policy` at `state`.
@@ -703,6 +708,52 @@ impl Library {
     }
 }
 
+/// `Σ a_i b_i` over the common length, in four interleaved partial sums so
+/// that the compiler can keep them in vector registers (a plain `sum()` is one
+/// dependent chain of additions). Term i always goes to partial sum i mod 4,
+/// so trailing zero weights change no bit of the result: the server's
+/// trimmed weights and `fechner decide`'s full ones give the same value.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    for (i, (x, y)) in ra.iter().zip(rb).enumerate() {
+        acc[i] += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
+#[cfg(test)]
+mod dot_tests {
+    use super::dot;
+
+    /// Trailing zero weights leave every bit of the value as it was.
+    #[test]
+    fn trailing_zeros_change_nothing() {
+        let g: Vec<f64> = (0..37).map(|i| 1.0 / f64::from(i + 3)).collect();
+        let w: Vec<f64> = (0..37)
+            .map(|i| {
+                if i < 22 {
+                    0.1 * f64::from(i) + 0.37
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let full = dot(&g, &w);
+        for len in 22..=37 {
+            assert_eq!(dot(&g, &w[..len]).to_bits(), full.to_bits(), "len {len}");
+        }
+    }
+}
+
 /// Whether `path` names a safetensors file (by its extension).
 pub fn is_safetensors(path: &Path) -> bool {
     path.extension()
@@ -714,6 +765,25 @@ pub const REFERENCE_JSON: &str = include_str!("../../policies/fig5.json");
 
 impl Serialize for Library {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.serialize_document(s, true)
+    }
+}
+
+/// The library document without its arrays (`gammas`, `values`,
+/// `timelines`), policies as `[{"name"}]`: the safetensors metadata.
+pub(crate) struct MetadataView<'a>(pub &'a Library);
+
+impl Serialize for MetadataView<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.0.serialize_document(s, false)
+    }
+}
+
+impl Library {
+    /// The `fechner.library/v1` document; with `arrays` false, without its
+    /// numeric arrays and with policies by name only (streamed either way:
+    /// no intermediate `Value` of the arrays, which can be gigabytes).
+    fn serialize_document<S: Serializer>(&self, s: S, arrays: bool) -> Result<S::Ok, S::Error> {
         let (p, n, m) = (self.policies.len(), self.n_states(), self.gammas.len());
         let mut map = s.serialize_map(None)?;
         map.serialize_entry("format", FORMAT)?;
@@ -721,6 +791,19 @@ impl Serialize for Library {
         map.serialize_entry("description", &self.description)?;
         map.serialize_entry("states", &self.states)?;
         map.serialize_entry("actions", &self.actions)?;
+        if !arrays {
+            let policies: Vec<Value> = self
+                .policies
+                .iter()
+                .map(|pol| json!({"name": pol.name}))
+                .collect();
+            map.serialize_entry("policies", &policies)?;
+            if let Some(model) = &self.model {
+                map.serialize_entry("model", &model.document)?;
+            }
+            map.serialize_entry("defaults", &self.defaults_json())?;
+            return map.end();
+        }
         let policies: Vec<Value> = self
             .policies
             .iter()
@@ -755,6 +838,11 @@ impl Serialize for Library {
         if let Some(model) = &self.model {
             map.serialize_entry("model", &model.document)?;
         }
+        map.serialize_entry("defaults", &self.defaults_json())?;
+        map.end()
+    }
+
+    fn defaults_json(&self) -> Map<String, Value> {
         let mut defaults = Map::new();
         defaults.insert("k".into(), self.default_k.to_json());
         if !self.is_exact() {
@@ -763,8 +851,7 @@ impl Serialize for Library {
         if let Some(p) = self.precision {
             defaults.insert("precision".into(), json!(p));
         }
-        map.serialize_entry("defaults", &defaults)?;
-        map.end()
+        defaults
     }
 }
 
