@@ -892,8 +892,8 @@ async fn metrics_report_traffic() {
     for needle in [
         "fechner_requests_total{route=\"/v1/libraries/{id}/decide\",status=\"200\"} 2",
         "fechner_requests_total{route=\"unmatched\",status=\"404\"} 1",
-        "fechner_request_duration_seconds_bucket{route=\"/v1/libraries/{id}/decide\",le=\"+Inf\"} 2",
-        "fechner_request_duration_seconds_count{route=\"/v1/libraries/{id}/decide\"} 2",
+        "fechner_request_duration_seconds_bucket{route=\"/v1/libraries/{id}/decide\",status=\"200\",le=\"+Inf\"} 2",
+        "fechner_request_duration_seconds_count{route=\"/v1/libraries/{id}/decide\",status=\"200\"} 2",
         "fechner_decisions_total{library=\"demo\",policy=\"B\"} 2",
         "fechner_weight_cache_hits_total 1",
         "fechner_weight_cache_misses_total 2",

@@ -1,6 +1,7 @@
 //! `POST /admin/reload`: re-read the library directory, guarded by a bearer token.
 
 use super::error::ApiError;
+use super::metrics::ReloadTrigger;
 use super::state::AppState;
 use axum::extract::State;
 use axum::http::{header, HeaderMap};
@@ -44,15 +45,9 @@ pub async fn reload(
     headers: HeaderMap,
 ) -> Result<Json<Value>, ApiError> {
     authorize(&state, &headers, "/admin/reload")?;
-    match state.reload().await {
-        Ok(ids) => {
-            tracing::info!(libraries = ?ids, "libraries reloaded");
-            Ok(Json(json!({ "libraries": ids })))
-        }
-        Err(e) => {
-            tracing::warn!(error = %e, "reload refused");
-            Err(ApiError::ReloadFailed(e.to_string()))
-        }
+    match state.reload_from(ReloadTrigger::Http).await {
+        Ok(ids) => Ok(Json(json!({ "libraries": ids }))),
+        Err(e) => Err(ApiError::ReloadFailed(e.to_string())),
     }
 }
 

@@ -9,7 +9,7 @@ use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use dashmap::DashMap;
 use std::fmt::Write as _;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -19,14 +19,68 @@ const LATENCY_BUCKETS: [f64; 12] = [
 ];
 
 /// Route label of requests no route matched.
-const UNMATCHED: &str = "unmatched";
+pub const UNMATCHED: &str = "unmatched";
 
+/// Latency histogram of the requests of one route that got one status.
+#[derive(Debug, Clone, Default)]
+struct Histogram {
+    buckets: [u64; LATENCY_BUCKETS.len()],
+    count: u64,
+    sum_seconds: f64,
+}
+
+impl Histogram {
+    fn observe(&mut self, seconds: f64) {
+        for (n, bound) in self.buckets.iter_mut().zip(LATENCY_BUCKETS) {
+            if seconds <= bound {
+                *n += 1;
+            }
+        }
+        self.count += 1;
+        self.sum_seconds += seconds;
+    }
+}
+
+/// One route's histograms, by status.
 #[derive(Debug, Default)]
 struct RouteStats {
-    by_status: Mutex<Vec<(u16, u64)>>,
-    buckets: [AtomicU64; LATENCY_BUCKETS.len()],
-    count: AtomicU64,
-    sum_nanos: AtomicU64,
+    by_status: Mutex<Vec<(u16, Histogram)>>,
+}
+
+/// What asked for a reload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReloadTrigger {
+    /// `POST /admin/reload`.
+    Http,
+    /// SIGHUP.
+    Signal,
+}
+
+impl ReloadTrigger {
+    const ALL: [ReloadTrigger; 2] = [ReloadTrigger::Http, ReloadTrigger::Signal];
+
+    /// The `trigger` label.
+    pub fn label(self) -> &'static str {
+        match self {
+            ReloadTrigger::Http => "http",
+            ReloadTrigger::Signal => "signal",
+        }
+    }
+
+    fn index(self) -> usize {
+        match self {
+            ReloadTrigger::Http => 0,
+            ReloadTrigger::Signal => 1,
+        }
+    }
+}
+
+/// Reloads by trigger: `[trigger][0]` swapped in, `[trigger][1]` refused.
+#[derive(Debug, Default)]
+struct ReloadCounters {
+    outcomes: [[AtomicU64; 2]; 2],
+    /// Whether the last reload, of either trigger, was refused.
+    last_failed: AtomicBool,
 }
 
 /// Decisions counted per policy of one library, plus those where no policy acted.
@@ -67,9 +121,16 @@ impl DecisionCounters {
 pub struct Metrics {
     routes: DashMap<String, RouteStats>,
     errors: DashMap<&'static str, AtomicU64>,
+    reloads: ReloadCounters,
 }
 
 impl Metrics {
+    /// Counts one reload, swapped in (`ok`) or refused.
+    pub fn record_reload(&self, trigger: ReloadTrigger, ok: bool) {
+        self.reloads.outcomes[trigger.index()][usize::from(!ok)].fetch_add(1, Ordering::Relaxed);
+        self.reloads.last_failed.store(!ok, Ordering::Relaxed);
+    }
+
     fn record(&self, route: &str, status: u16, seconds: f64, error: Option<&'static str>) {
         if !self.routes.contains_key(route) {
             self.routes.entry(route.to_string()).or_default();
@@ -77,19 +138,14 @@ impl Metrics {
         if let Some(stats) = self.routes.get(route) {
             if let Ok(mut by) = stats.by_status.lock() {
                 match by.iter_mut().find(|(s, _)| *s == status) {
-                    Some((_, n)) => *n += 1,
-                    None => by.push((status, 1)),
+                    Some((_, h)) => h.observe(seconds),
+                    None => {
+                        let mut h = Histogram::default();
+                        h.observe(seconds);
+                        by.push((status, h));
+                    }
                 }
             }
-            for (i, bound) in LATENCY_BUCKETS.iter().enumerate() {
-                if seconds <= *bound {
-                    stats.buckets[i].fetch_add(1, Ordering::Relaxed);
-                }
-            }
-            stats.count.fetch_add(1, Ordering::Relaxed);
-            stats
-                .sum_nanos
-                .fetch_add((seconds * 1e9) as u64, Ordering::Relaxed);
         }
         if let Some(kind) = error {
             self.errors
@@ -155,56 +211,61 @@ fn render(state: &AppState) -> String {
     let mut routes: Vec<_> = m.routes.iter().map(|e| e.key().clone()).collect();
     routes.sort();
 
+    // One snapshot of every (route, status) histogram, sorted, for both families.
+    let mut stats: Vec<(String, u16, Histogram)> = Vec::new();
+    for r in &routes {
+        if let Some(route) = m.routes.get(r) {
+            let by = route
+                .by_status
+                .lock()
+                .map(|v| v.clone())
+                .unwrap_or_default();
+            stats.extend(by.into_iter().map(|(status, h)| (escape(r), status, h)));
+        }
+    }
+    stats.sort_by(|a, b| (&a.0, a.1).cmp(&(&b.0, b.1)));
+
     let _ = writeln!(
         out,
         "# HELP fechner_requests_total HTTP requests answered, by route and status."
     );
     let _ = writeln!(out, "# TYPE fechner_requests_total counter");
-    for r in &routes {
-        if let Some(stats) = m.routes.get(r) {
-            let mut by = stats
-                .by_status
-                .lock()
-                .map(|v| v.clone())
-                .unwrap_or_default();
-            by.sort_unstable();
-            for (status, n) in by {
-                let _ = writeln!(
-                    out,
-                    "fechner_requests_total{{route=\"{}\",status=\"{status}\"}} {n}",
-                    escape(r)
-                );
-            }
-        }
+    for (route, status, h) in &stats {
+        let _ = writeln!(
+            out,
+            "fechner_requests_total{{route=\"{route}\",status=\"{status}\"}} {}",
+            h.count
+        );
     }
 
     let _ = writeln!(
         out,
-        "# HELP fechner_request_duration_seconds Time to answer a request, by route."
+        "# HELP fechner_request_duration_seconds Time to answer a request, by route and status."
     );
     let _ = writeln!(out, "# TYPE fechner_request_duration_seconds histogram");
-    for r in &routes {
-        if let Some(stats) = m.routes.get(r) {
-            let route = escape(r);
-            for (i, bound) in LATENCY_BUCKETS.iter().enumerate() {
-                let n = stats.buckets[i].load(Ordering::Relaxed);
-                let _ = writeln!(out, "fechner_request_duration_seconds_bucket{{route=\"{route}\",le=\"{bound}\"}} {n}");
-            }
-            let count = stats.count.load(Ordering::Relaxed);
-            let sum = stats.sum_nanos.load(Ordering::Relaxed) as f64 / 1e9;
+    for (route, status, h) in &stats {
+        let labels = format!("route=\"{route}\",status=\"{status}\"");
+        for (n, bound) in h.buckets.iter().zip(LATENCY_BUCKETS) {
             let _ = writeln!(
                 out,
-                "fechner_request_duration_seconds_bucket{{route=\"{route}\",le=\"+Inf\"}} {count}"
-            );
-            let _ = writeln!(
-                out,
-                "fechner_request_duration_seconds_sum{{route=\"{route}\"}} {sum}"
-            );
-            let _ = writeln!(
-                out,
-                "fechner_request_duration_seconds_count{{route=\"{route}\"}} {count}"
+                "fechner_request_duration_seconds_bucket{{{labels},le=\"{bound}\"}} {n}"
             );
         }
+        let _ = writeln!(
+            out,
+            "fechner_request_duration_seconds_bucket{{{labels},le=\"+Inf\"}} {}",
+            h.count
+        );
+        let _ = writeln!(
+            out,
+            "fechner_request_duration_seconds_sum{{{labels}}} {}",
+            h.sum_seconds
+        );
+        let _ = writeln!(
+            out,
+            "fechner_request_duration_seconds_count{{{labels}}} {}",
+            h.count
+        );
     }
 
     let _ = writeln!(out, "# HELP fechner_decisions_total Decisions made, by library and chosen policy (\"\" where none acted).");
@@ -258,6 +319,32 @@ fn render(state: &AppState) -> String {
     let _ = writeln!(out, "# HELP fechner_libraries Libraries in service.");
     let _ = writeln!(out, "# TYPE fechner_libraries gauge");
     let _ = writeln!(out, "fechner_libraries {}", registry.libraries().len());
+
+    let _ = writeln!(
+        out,
+        "# HELP fechner_reloads_total Library reloads, by trigger and result (ok: swapped in; failed: refused, the old set kept)."
+    );
+    let _ = writeln!(out, "# TYPE fechner_reloads_total counter");
+    for trigger in ReloadTrigger::ALL {
+        for (i, result) in ["ok", "failed"].iter().enumerate() {
+            let n = m.reloads.outcomes[trigger.index()][i].load(Ordering::Relaxed);
+            let _ = writeln!(
+                out,
+                "fechner_reloads_total{{trigger=\"{}\",result=\"{result}\"}} {n}",
+                trigger.label()
+            );
+        }
+    }
+    let _ = writeln!(
+        out,
+        "# HELP fechner_last_reload_successful 0 when the last reload was refused, else 1."
+    );
+    let _ = writeln!(out, "# TYPE fechner_last_reload_successful gauge");
+    let _ = writeln!(
+        out,
+        "fechner_last_reload_successful {}",
+        u8::from(!m.reloads.last_failed.load(Ordering::Relaxed))
+    );
 
     let _ = writeln!(out, "# HELP fechner_errors_total Error responses, by kind.");
     let _ = writeln!(out, "# TYPE fechner_errors_total counter");

@@ -217,12 +217,8 @@ fn spawn_sighup_reload(state: AppState) {
     };
     tokio::spawn(async move {
         while hup.recv().await.is_some() {
-            match state.reload().await {
-                Ok(ids) => tracing::info!(libraries = ?ids, "libraries reloaded (SIGHUP)"),
-                Err(e) => {
-                    tracing::warn!(error = %e, "reload refused (SIGHUP); the libraries in service are unchanged")
-                }
-            }
+            // Logged and counted inside; the old set keeps serving on failure.
+            let _ = state.reload_from(metrics::ReloadTrigger::Signal).await;
         }
     });
 }

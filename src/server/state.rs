@@ -3,7 +3,7 @@
 
 use super::cache::WeightCache;
 use super::episodes::Episodes;
-use super::metrics::{DecisionCounters, Metrics, SharedCounters};
+use super::metrics::{DecisionCounters, Metrics, ReloadTrigger, SharedCounters};
 use crate::library::{Library, LibraryError};
 use arc_swap::ArcSwap;
 use std::path::{Path, PathBuf};
@@ -212,6 +212,28 @@ impl AppState {
         let ids = libs.iter().map(|(id, _)| id.clone()).collect();
         self.install(libs);
         Ok(ids)
+    }
+
+    /// [`AppState::reload`], counted in the metrics and logged: the ids on
+    /// success, the file and its problem on refusal.
+    ///
+    /// # Errors
+    /// As [`AppState::reload`].
+    pub async fn reload_from(&self, trigger: ReloadTrigger) -> Result<Vec<String>, LibraryError> {
+        let result = self.reload().await;
+        self.0.metrics.record_reload(trigger, result.is_ok());
+        match &result {
+            Ok(ids) => {
+                tracing::info!(trigger = trigger.label(), libraries = ?ids, "libraries reloaded")
+            }
+            Err(e) => tracing::warn!(
+                trigger = trigger.label(),
+                file = %e.source,
+                problem = %e.problem,
+                "reload refused; the libraries in service are unchanged"
+            ),
+        }
+        result
     }
 }
 
