@@ -26,7 +26,7 @@ pub mod state;
 pub use error::ApiError;
 pub use state::{AppState, Config};
 
-use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::extract::{DefaultBodyLimit, MatchedPath, Request, State};
 use axum::http::{Method, Uri};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
@@ -114,6 +114,42 @@ async fn timeout(State(state): State<AppState>, req: Request, next: Next) -> Res
     }
 }
 
+/// Target of the per-request span and log line: `RUST_LOG=info,fechner::request=warn`
+/// keeps the other logs and drops these.
+pub const REQUEST_LOG_TARGET: &str = "fechner::request";
+
+/// The span of one request: its id (`x-request-id`, set by the outer layer
+/// before this one runs), method and route; status and latency are recorded
+/// when the response is ready.
+fn request_span(req: &Request) -> tracing::Span {
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or(metrics::UNMATCHED, MatchedPath::as_str);
+    let request_id = req
+        .headers()
+        .get("x-request-id")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
+    tracing::info_span!(
+        target: REQUEST_LOG_TARGET,
+        "request",
+        request_id,
+        method = %req.method(),
+        route,
+        status = tracing::field::Empty,
+        latency_ms = tracing::field::Empty,
+    )
+}
+
+/// Records status and latency on the request's span, then logs one line
+/// inside it (the span's fields carry the request id, route, status, latency).
+fn log_response(resp: &Response, latency: Duration, span: &tracing::Span) {
+    span.record("status", resp.status().as_u16());
+    span.record("latency_ms", latency.as_secs_f64() * 1e3);
+    tracing::info!(target: REQUEST_LOG_TARGET, "answered");
+}
+
 /// The router of every endpoint of contract §7, with request ids, tracing,
 /// metrics, the timeout and the body limits.
 pub fn app(state: AppState) -> Router {
@@ -145,7 +181,12 @@ pub fn app(state: AppState) -> Router {
             state.clone(),
             metrics::track,
         ))
-        .layer(TraceLayer::new_for_http())
+        .layer(
+            TraceLayer::new_for_http()
+                .make_span_with(request_span)
+                .on_request(())
+                .on_response(log_response),
+        )
         .layer(PropagateRequestIdLayer::x_request_id())
         .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
         .with_state(state)
