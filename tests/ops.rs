@@ -509,3 +509,65 @@ async fn sighup_reloads_or_keeps() {
     }
     assert_eq!(server.stop(), Some(0));
 }
+
+/// An episode kept client-side (what `Running at scale` in the README
+/// describes): at step t a plain decide with the spec shifted by t — horizon
+/// steps T − t, deadline D − t, window bounds max(a − t, 0) and b − t, the
+/// shape unchanged — answers exactly what the server-side episode's step does.
+#[tokio::test]
+async fn a_client_side_episode_matches_the_server_side_one() {
+    let app = spawn_app().await;
+    let path = ["0,0", "0,1", "0,2", "1,2", "2,2", "2,3"];
+    let cases: [(Value, fn(u32) -> Value); 3] = [
+        (
+            json!({"kind": "horizon", "steps": 8}),
+            |t| json!({"kind": "horizon", "steps": 8u32.saturating_sub(t)}),
+        ),
+        (
+            json!({"kind": "hyperbolic", "rate": 0.3, "deadline": 20}),
+            |t| json!({"kind": "hyperbolic", "rate": 0.3, "deadline": 20 - t}),
+        ),
+        (
+            json!({"kind": "window", "from": 3, "to": 9}),
+            |t| json!({"kind": "window", "from": 3u32.saturating_sub(t), "to": 9 - t}),
+        ),
+    ];
+    for (discount, shifted) in cases {
+        for k in [json!(30), json!("exact")] {
+            let start = app
+                .post(
+                    "/v1/libraries/demo/episodes",
+                    &json!({"state": path[0], "discount": discount, "k": k}),
+                )
+                .await;
+            assert_eq!(start.status, 201, "{}", start.text);
+            let id = start.json()["episode"].as_str().unwrap_or("").to_string();
+            let plain = app
+                .decide(
+                    "demo",
+                    json!({"state": path[0], "discount": discount, "k": k}),
+                )
+                .await;
+            assert_eq!(start.json()["decision"], plain.json(), "{discount} t = 0");
+            for (t, state) in (1u32..).zip(&path[1..]) {
+                let stepped = app
+                    .post(&format!("/v1/episodes/{id}/step"), &json!({"state": state}))
+                    .await;
+                assert_eq!(stepped.status, 200, "{}", stepped.text);
+                assert_eq!(stepped.json()["t"], t);
+                let plain = app
+                    .decide(
+                        "demo",
+                        json!({"state": state, "discount": shifted(t), "k": k}),
+                    )
+                    .await;
+                assert_eq!(plain.status, 200, "{}", plain.text);
+                assert_eq!(
+                    stepped.json()["decision"],
+                    plain.json(),
+                    "{discount} k = {k} t = {t}"
+                );
+            }
+        }
+    }
+}
