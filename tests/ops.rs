@@ -510,6 +510,9 @@ async fn sighup_reloads_or_keeps() {
     assert_eq!(server.stop(), Some(0));
 }
 
+/// A spec shifted by t steps, as the client computes it.
+type Shift = fn(u32) -> Value;
+
 /// An episode kept client-side (what `Running at scale` in the README
 /// describes): at step t a plain decide with the spec shifted by t — horizon
 /// steps T − t, deadline D − t, window bounds max(a − t, 0) and b − t, the
@@ -518,7 +521,7 @@ async fn sighup_reloads_or_keeps() {
 async fn a_client_side_episode_matches_the_server_side_one() {
     let app = spawn_app().await;
     let path = ["0,0", "0,1", "0,2", "1,2", "2,2", "2,3"];
-    let cases: [(Value, fn(u32) -> Value); 3] = [
+    let cases: [(Value, Shift); 3] = [
         (
             json!({"kind": "horizon", "steps": 8}),
             |t| json!({"kind": "horizon", "steps": 8u32.saturating_sub(t)}),
