@@ -574,3 +574,63 @@ async fn a_client_side_episode_matches_the_server_side_one() {
         }
     }
 }
+
+/// A server whose stderr goes away (a log collector that closed the pipe)
+/// keeps answering: a log line that cannot be written is dropped, and
+/// neither the request nor the process fails over it.
+#[cfg(unix)]
+#[tokio::test]
+async fn requests_survive_a_closed_stderr() {
+    use std::io::{BufRead, BufReader};
+    let dir = tempfile::tempdir().expect("tempdir");
+    lay_out(dir.path(), Contents::Plain);
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fechner"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--policies"])
+        .arg(dir.path())
+        .env("RUST_LOG", "info")
+        .env_remove("FECHNER_ADDR")
+        .env_remove("FECHNER_POLICIES")
+        .env_remove("FECHNER_LOG_FORMAT")
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn fechner");
+    let stderr = child.stderr.take().expect("stderr");
+    // Read up to `listening on`, then drop the pipe's read end.
+    let addr = tokio::task::spawn_blocking(move || {
+        BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+            .find_map(|l| {
+                l.split("listening on ")
+                    .nth(1)
+                    .map(|a| a.trim().to_string())
+            })
+    })
+    .await
+    .expect("reader");
+    let Some(addr) = addr else {
+        let _ = child.kill();
+        panic!("fechner serve did not log `listening on`");
+    };
+    let client = reqwest::Client::new();
+    let (lib, body) = client_requests()[0].clone();
+    for i in 0..20 {
+        let r = client
+            .post(format!("http://{addr}/v1/libraries/{lib}/decide"))
+            .json(&body)
+            .send()
+            .await;
+        let ok = r.as_ref().map(|r| r.status().as_u16()).ok() == Some(200);
+        if !ok {
+            let _ = child.kill();
+            panic!("request {i} failed with stderr closed: {r:?}");
+        }
+    }
+    let sent = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(sent.success());
+    let status = child.wait().expect("wait");
+    assert_eq!(status.code(), Some(0));
+}

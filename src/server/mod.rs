@@ -213,8 +213,16 @@ pub async fn run(
 fn init_tracing(format: LogFormat) {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    // Colours only for a terminal: a file or a log collector gets plain text.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    // A log line that cannot be written is dropped. With internal errors
+    // logged, the subscriber reports the failure with `eprintln!`, which
+    // panics when stderr itself is gone (a closed pipe): every request,
+    // logging its line, would then fail.
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(ansi)
+        .log_internal_errors(false)
         .with_writer(std::io::stderr);
     // An error here means a subscriber is already installed; keep that one.
     let _ = match format {
