@@ -228,11 +228,12 @@ async fn finish(s: TcpStream, rest: &[u8]) -> String {
     String::from_utf8_lossy(&buf).to_string()
 }
 
-/// Polls until the only permit is taken: the held request is in its handler.
-async fn until_in_flight(addr: &str) {
+/// Polls until the only permit is taken (a decide is refused): the held
+/// request is in its handler. `false` if that does not happen soon.
+async fn until_in_flight(addr: &str) -> bool {
     let client = reqwest::Client::new();
     let body = json!({"state": "0,0", "discount": {"kind": "horizon", "steps": 6}});
-    for _ in 0..300 {
+    for _ in 0..50 {
         let r = client
             .post(format!("http://{addr}/v1/libraries/demo/decide"))
             .json(&body)
@@ -240,9 +241,23 @@ async fn until_in_flight(addr: &str) {
             .await
             .expect("POST");
         if r.status() == 503 {
-            return;
+            return true;
         }
         tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    false
+}
+
+/// A decide held inside its handler with the only permit. A probe that
+/// reaches the permit first makes the held request lose the race (it is
+/// refused at once), so the hold is retried until it is the one in flight.
+async fn hold_in_flight(addr: &str) -> (TcpStream, Vec<u8>) {
+    for _ in 0..20 {
+        let held = hold(addr).await;
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        if until_in_flight(addr).await {
+            return held;
+        }
     }
     panic!("the held request never reached its handler");
 }
@@ -264,8 +279,7 @@ async fn signals_drain_in_flight_requests_then_exit_0() {
     let dir = demo_dir();
     for sig in ["TERM", "INT"] {
         let mut server = start(dir.path(), &["--max-concurrent-requests", "1"]).await;
-        let (held, rest) = hold(&server.addr).await;
-        until_in_flight(&server.addr).await;
+        let (held, rest) = hold_in_flight(&server.addr).await;
         server.signal(sig);
         assert!(
             refused_connection(&server.addr).await,
@@ -291,8 +305,7 @@ async fn shutdown_grace_bounds_the_drain() {
         &["--max-concurrent-requests", "1", "--shutdown-grace", "1"],
     )
     .await;
-    let (_held, _rest) = hold(&server.addr).await;
-    until_in_flight(&server.addr).await;
+    let (_held, _rest) = hold_in_flight(&server.addr).await;
     server.signal("TERM");
     let (code, took) = server.wait_exit(Duration::from_secs(8));
     assert_eq!(code, Some(0));

@@ -116,15 +116,30 @@ impl Held {
 
 /// Polls `decide` until it is refused as overloaded (the held request has
 /// reached its handler); returns that refusal.
-async fn until_overloaded(app: &common::TestApp) -> common::Reply {
+async fn until_overloaded(app: &common::TestApp) -> Option<common::Reply> {
     let body: Value = serde_json::from_slice(&decide_body()).expect("JSON");
-    for _ in 0..200 {
+    for _ in 0..50 {
         let r = app.decide("demo", body.clone()).await;
         if r.status == 503 {
-            return r;
+            return Some(r);
         }
         assert_eq!(r.status, 200, "{}", r.text);
         tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    None
+}
+
+/// Holds a decide inside its handler with the only permit, and returns the
+/// refusal a second request then gets. A probe that reaches the permit before
+/// the held request does makes that one lose the race (it is refused at
+/// once), so the hold is retried until it is the one in flight.
+async fn hold_the_only_permit(app: &common::TestApp) -> (Held, common::Reply) {
+    for _ in 0..20 {
+        let held = hold(&app.base, DECIDE, &decide_body()).await;
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        if let Some(refused) = until_overloaded(app).await {
+            return (held, refused);
+        }
     }
     panic!("the held request never took the only permit");
 }
@@ -135,9 +150,8 @@ async fn until_overloaded(app: &common::TestApp) -> common::Reply {
 #[tokio::test]
 async fn concurrency_limit_refuses_past_it() {
     let app = spawn_app_with(|c| c.max_concurrent_requests = 1).await;
-    let held = hold(&app.base, DECIDE, &decide_body()).await;
     let t = Instant::now();
-    let refused = until_overloaded(&app).await;
+    let (held, refused) = hold_the_only_permit(&app).await;
     let p = refused.problem(503);
     assert!(t.elapsed() < Duration::from_secs(5), "refused, not queued");
     assert_eq!(p["type"], "https://fechner.dev/problems/overloaded");
