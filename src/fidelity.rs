@@ -111,11 +111,7 @@ pub fn fidelity(doc: &Value, name: &str, opts: &FidelityOptions) -> Result<Repor
         exact.gammas.len(),
         exact.horizon,
     );
-    let mass = (0..p)
-        .flat_map(|pi| (0..n).map(move |s| (s, pi)))
-        .filter_map(|(s, pi)| exact.exact_timeline(s, pi))
-        .map(|g| g.iter().map(|x| x.abs()).sum::<f64>())
-        .fold(0.0f64, f64::max);
+    let mass = reward_mass(&exact);
     let specs: Vec<Discount> = opts
         .horizons
         .iter()
@@ -139,19 +135,7 @@ pub fn fidelity(doc: &Value, name: &str, opts: &FidelityOptions) -> Result<Repor
 
     let mut rows = Vec::new();
     for &k in &opts.ks {
-        let w_exact: Vec<Vec<f64>> = specs
-            .iter()
-            .map(|d| weights(d, Order::Post(k), h))
-            .collect();
-        let exact_values: Vec<Vec<f64>> = w_exact
-            .iter()
-            .map(|w| {
-                (0..n)
-                    .flat_map(|s| (0..p).map(move |pi| (s, pi)))
-                    .map(|(s, pi)| exact.value(s, pi, w))
-                    .collect()
-            })
-            .collect();
+        let (w_exact, exact_values) = exact_weights_and_values(&exact, specs.as_slice(), k);
         for (&eps, lib) in opts.noise.iter().zip(&twins) {
             let Some(inv) = lib.inverter() else {
                 continue;
@@ -249,24 +233,29 @@ pub fn default_specs() -> Vec<Discount> {
         .collect()
 }
 
-/// (largest value error / M, decision agreement) of any Laplace-only `lib`
-/// (e.g. a learnt one) against an `exact` library of the same MDP and γ
-/// grid, at order k over `specs`, whatever the library's max_k.
-pub fn compare_libraries(exact: &Library, lib: &Library, k: u32, specs: &[Discount]) -> (f64, f64) {
-    let (n, p, h) = (exact.n_states(), exact.policies.len(), exact.horizon);
-    let mass = (0..p)
+/// M: the largest `Σ_τ |g(τ)|` over the exact library's states and policies.
+fn reward_mass(exact: &Library) -> f64 {
+    let (n, p) = (exact.n_states(), exact.policies.len());
+    (0..p)
         .flat_map(|pi| (0..n).map(move |s| (s, pi)))
         .filter_map(|(s, pi)| exact.exact_timeline(s, pi))
         .map(|g| g.iter().map(|x| x.abs()).sum::<f64>())
-        .fold(0.0f64, f64::max);
-    let Some(inv) = lib.inverter() else {
-        return (f64::INFINITY, 0.0);
-    };
+        .fold(0.0f64, f64::max)
+}
+
+/// For each spec, its Post-k weights on the exact library and the exact
+/// values they give, `[spec][state · p + policy]`.
+fn exact_weights_and_values(
+    exact: &Library,
+    specs: &[Discount],
+    k: u32,
+) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let (n, p, h) = (exact.n_states(), exact.policies.len(), exact.horizon);
     let w: Vec<Vec<f64>> = specs
         .iter()
         .map(|d| weights(d, Order::Post(k), h))
         .collect();
-    let ev: Vec<Vec<f64>> = w
+    let values = w
         .iter()
         .map(|w| {
             (0..n)
@@ -275,6 +264,18 @@ pub fn compare_libraries(exact: &Library, lib: &Library, k: u32, specs: &[Discou
                 .collect()
         })
         .collect();
+    (w, values)
+}
+
+/// (largest value error / M, decision agreement) of any Laplace-only `lib`
+/// (e.g. a learnt one) against an `exact` library of the same MDP and γ
+/// grid, at order k over `specs`, whatever the library's max_k.
+pub fn compare_libraries(exact: &Library, lib: &Library, k: u32, specs: &[Discount]) -> (f64, f64) {
+    let mass = reward_mass(exact);
+    let Some(inv) = lib.inverter() else {
+        return (f64::INFINITY, 0.0);
+    };
+    let (w, ev) = exact_weights_and_values(exact, specs, k);
     let c: Vec<Vec<f64>> = w.iter().map(|w| inv.fit(k, w)).collect();
     compare(exact, lib, &ev, &c, mass)
 }

@@ -8,15 +8,16 @@
 //! Needs Debian's `chromium` package (`/usr/bin/chromium`, or the path in `CHROMIUM`).
 //! Without it the test prints why and passes, except under CI (`CI` set), where it fails.
 
+#[path = "common/binary.rs"]
+mod binary;
+
+use binary::Server;
 use serde_json::{json, Value};
-use std::io::{BufRead, BufReader, Read};
+use std::io::Read;
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
-use std::sync::{mpsc, Arc, Mutex};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// How long the server may take to print its address.
-const STARTUP: Duration = Duration::from_secs(60);
 /// Real time one Chromium run may take.
 const BROWSER_TIMEOUT: Duration = Duration::from_secs(120);
 /// Virtual time budgets (ms) of the page's timers, tried in turn while the page is not done.
@@ -42,96 +43,6 @@ fn chromium() -> Option<PathBuf> {
         path.display()
     );
     None
-}
-
-// ---------------------------------------------------------------------------------------
-// The server under test.
-
-/// A running `fechner serve` on the built-in library, killed when dropped.
-struct Server {
-    child: Child,
-    base: String,
-    log: Arc<Mutex<Vec<String>>>,
-    _dir: tempfile::TempDir,
-}
-
-impl Server {
-    fn start() -> Server {
-        let dir = tempfile::tempdir().expect("temp dir");
-        let mut child = Command::new(env!("CARGO_BIN_EXE_fechner"))
-            .args(["serve", "--addr", "127.0.0.1:0", "--policies"])
-            .arg(dir.path().join("no-policies-here"))
-            .current_dir(dir.path())
-            .env_remove("FECHNER_ADMIN_TOKEN")
-            .env_remove("FECHNER_ADDR")
-            .env_remove("FECHNER_POLICIES")
-            .env("NO_COLOR", "1")
-            .env("RUST_LOG", "info")
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start the fechner binary");
-        let log = Arc::new(Mutex::new(Vec::new()));
-        let (tx, rx) = mpsc::channel();
-        let pipes: [Box<dyn Read + Send>; 2] = [
-            Box::new(child.stderr.take().expect("stderr")),
-            Box::new(child.stdout.take().expect("stdout")),
-        ];
-        for pipe in pipes {
-            let (log, tx) = (Arc::clone(&log), tx.clone());
-            std::thread::spawn(move || {
-                for line in BufReader::new(pipe).lines() {
-                    let Ok(line) = line else { break };
-                    if let Some(addr) = listening_addr(&line) {
-                        let _ = tx.send(addr);
-                    }
-                    if let Ok(mut l) = log.lock() {
-                        l.push(line);
-                    }
-                }
-            });
-        }
-        let mut server = Server {
-            child,
-            base: String::new(),
-            log,
-            _dir: dir,
-        };
-        match rx.recv_timeout(STARTUP) {
-            Ok(addr) => server.base = format!("http://{addr}"),
-            Err(e) => panic!(
-                "the server printed no `listening on 127.0.0.1:PORT` line ({e}); its output:\n{}",
-                server.output()
-            ),
-        }
-        server
-    }
-
-    fn output(&self) -> String {
-        self.log.lock().map(|l| l.join("\n")).unwrap_or_default()
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-        if std::thread::panicking() {
-            eprintln!("--- fechner serve output ---\n{}", self.output());
-        }
-    }
-}
-
-/// `127.0.0.1:PORT` from a `listening on 127.0.0.1:PORT` line.
-fn listening_addr(line: &str) -> Option<String> {
-    let rest = &line[line.find("listening on")?..];
-    let host = rest.find("127.0.0.1:")?;
-    let port: String = rest[host + "127.0.0.1:".len()..]
-        .chars()
-        .take_while(char::is_ascii_digit)
-        .collect();
-    (!port.is_empty()).then(|| format!("127.0.0.1:{port}"))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -303,7 +214,7 @@ async fn state_count(http: &reqwest::Client, base: &str) -> usize {
 #[tokio::test(flavor = "multi_thread")]
 async fn page_shows_the_decision_as_the_horizon_changes() {
     let Some(browser) = chromium() else { return };
-    let server = Server::start();
+    let server = Server::start(None);
     let base = server.base.clone();
     let http = reqwest::Client::new();
     let short = decide(&http, &base, 10).await;
