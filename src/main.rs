@@ -30,8 +30,8 @@ enum Command {
         /// Where to write the library (`.json`, or `.safetensors`).
         #[arg(short, long)]
         output: PathBuf,
-        /// Policies: goals | optimal:γ,… | explicit [default: goals for a
-        /// gridworld, the file's own policies otherwise].
+        /// Policies: goals | optimal:γ,… | explicit [default: the file's own
+        /// policies where it has them, else goals for a gridworld].
         #[arg(long)]
         policies: Option<String>,
         /// Number of discount factors; σ = −ln γ is log-spaced over [1/(4H), 4].
