@@ -1118,3 +1118,34 @@ async fn fig5_rollouts_reach_the_best_reward() {
     eprintln!("fig5 over HTTP, k = 30: best reward reached for {hits} of 60 horizons");
     assert!(hits >= 50, "only {hits} of 60");
 }
+
+/// Batch items that are not objects, or nest deeper than a reader of the
+/// answer could follow, fail on their own; the answer stays valid JSON.
+#[tokio::test]
+async fn batch_items_too_deep_or_not_objects_fail_alone() {
+    let app = spawn_app().await;
+    let deep_id = format!("{}1{}", "[".repeat(125), "]".repeat(125));
+    let body = format!(
+        r#"{{"requests": [["0,0", {{"kind": "horizon", "steps": 6}}], {{"state": "0,0", "discount": {{"kind": "horizon", "steps": 6}}, "id": {deep_id}}}, {{"state": "0,0", "discount": {{"kind": "horizon", "steps": 6}}, "id": 3}}]}}"#
+    );
+    let r = app
+        .post_raw(
+            "/v1/libraries/demo/decide/batch",
+            body.into_bytes(),
+            Some("application/json"),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    let results = r.json()["results"].as_array().cloned().unwrap_or_default();
+    assert_eq!(results.len(), 3);
+    assert_eq!(results[0]["error"]["status"], 422);
+    assert!(results[0]["error"]["detail"]
+        .as_str()
+        .is_some_and(|d| d.contains("object")));
+    assert_eq!(results[1]["error"]["status"], 422);
+    assert!(results[1]["error"]["detail"]
+        .as_str()
+        .is_some_and(|d| d.contains("nested")));
+    assert_eq!(results[2]["id"], 3);
+    assert_eq!(results[2]["policy"], "B");
+}

@@ -15,6 +15,7 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::ser::{SerializeMap, SerializeSeq};
 use serde::{Deserialize, Serialize, Serializer};
+use serde_json::value::RawValue;
 use serde_json::Value;
 use std::sync::Arc;
 
@@ -42,7 +43,16 @@ pub struct DecideRequest {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BatchRequest {
-    requests: Vec<Value>,
+    // Items stay unparsed text until their turn: one parse each, straight
+    // into a request, with no intermediate `Value` tree for the whole batch.
+    requests: Vec<Box<RawValue>>,
+}
+
+/// A batch item's `id`, read on its own when the item is not a valid request.
+#[derive(Deserialize)]
+struct ItemId {
+    #[serde(default)]
+    id: Option<Value>,
 }
 
 /// A request's `state`, as 422 if unknown.
@@ -243,28 +253,91 @@ struct BatchItem {
     outcome: Outcome,
 }
 
+/// Deepest nesting of one batch item. The response wraps an echoed `id` in
+/// three more levels, and must stay readable by a JSON parser with the usual
+/// limit of 128 (the limit a whole batch body had when it was parsed as one).
+const MAX_ITEM_DEPTH: usize = 120;
+
+/// How deeply arrays and objects nest in `text`, valid JSON (strings skipped).
+fn nesting_depth(text: &str) -> usize {
+    let (mut depth, mut deepest) = (0usize, 0usize);
+    let (mut in_string, mut escaped) = (false, false);
+    for b in text.bytes() {
+        if in_string {
+            match b {
+                _ if escaped => escaped = false,
+                b'\\' => escaped = true,
+                b'"' => in_string = false,
+                _ => {}
+            }
+            continue;
+        }
+        match b {
+            b'"' => in_string = true,
+            b'[' | b'{' => {
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    deepest
+}
+
+/// One batch item, from its JSON text: the decision, or its own problem.
+fn batch_item(
+    state: &AppState,
+    loaded: &LoadedLibrary,
+    i: usize,
+    text: &str,
+    last: &mut Option<LastSpec>,
+) -> BatchItem {
+    let failed = |id: Option<Value>, detail: String| BatchItem {
+        id,
+        outcome: Outcome::Failed(ApiError::invalid(format!("requests[{i}]"), detail).problem()),
+    };
+    if !text.starts_with('{') {
+        return failed(
+            None,
+            "must be a decide request: an object {\"state\", \"discount\", …}".into(),
+        );
+    }
+    if nesting_depth(text) > MAX_ITEM_DEPTH {
+        return failed(
+            None,
+            format!("is nested more than {MAX_ITEM_DEPTH} levels deep"),
+        );
+    }
+    match serde_json::from_str::<DecideRequest>(text) {
+        Err(e) => {
+            let id = serde_json::from_str::<ItemId>(text)
+                .ok()
+                .and_then(|x| x.id)
+                .filter(|v| !v.is_null());
+            failed(id, e.to_string())
+        }
+        Ok(mut req) => {
+            let id = req.id.take().filter(|v| !v.is_null());
+            let outcome = match decide_batch_item(state, loaded, req, last) {
+                Ok(d) => Outcome::Decided(d),
+                Err(e) => Outcome::Failed(e.problem()),
+            };
+            BatchItem { id, outcome }
+        }
+    }
+}
+
 fn run_batch(
     state: &AppState,
     loaded: &Arc<LoadedLibrary>,
-    requests: Vec<Value>,
+    requests: Vec<Box<RawValue>>,
 ) -> Result<Vec<u8>, ApiError> {
     let mut last = None;
     let items: Vec<BatchItem> = requests
         .into_iter()
         .enumerate()
-        .map(|(i, raw)| {
-            let id = raw.get("id").filter(|v| !v.is_null()).cloned();
-            let outcome = match serde_json::from_value::<DecideRequest>(raw) {
-                Err(e) => Outcome::Failed(
-                    ApiError::invalid(format!("requests[{i}]"), e.to_string()).problem(),
-                ),
-                Ok(req) => match decide_batch_item(state, loaded, req, &mut last) {
-                    Ok(d) => Outcome::Decided(d),
-                    Err(e) => Outcome::Failed(e.problem()),
-                },
-            };
-            BatchItem { id, outcome }
-        })
+        .map(|(i, raw)| batch_item(state, loaded, i, raw.get(), &mut last))
         .collect();
     let body = BatchBody {
         lib: &loaded.lib,
