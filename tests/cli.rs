@@ -27,6 +27,16 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// Runs `fechner decide LIBRARY ARGS…`, which must succeed, and parses the
+/// decision JSON it prints alone on stdout.
+fn decide_ok(lib: &Path, args: &[&str]) -> Value {
+    let mut all = vec!["decide", lib.to_str().unwrap()];
+    all.extend_from_slice(args);
+    let o = fechner(&all);
+    assert!(o.status.success(), "decide failed: {}", stderr(&o));
+    serde_json::from_slice(&o.stdout).expect("stdout is the decision JSON alone")
+}
+
 fn build_demo(dir: &Path) -> PathBuf {
     let mdp = write(dir, "demo.mdp.json", DEMO_MDP);
     let out = dir.join("demo.json");
@@ -61,18 +71,17 @@ fn build_and_decide_match_the_demo_vectors() {
             Value::String(s) => s.clone(),
             v => v.to_string(),
         };
-        let o = fechner(&[
-            "decide",
-            lib.to_str().unwrap(),
-            d["state"].as_str().unwrap(),
-            "--discount",
-            &d["discount"].to_string(),
-            "--k",
-            &k,
-        ]);
-        assert!(o.status.success(), "decide failed: {}", stderr(&o));
-        let got: Value =
-            serde_json::from_slice(&o.stdout).expect("stdout is the decision JSON alone");
+        let discount = d["discount"].to_string();
+        let got = decide_ok(
+            &lib,
+            &[
+                d["state"].as_str().unwrap(),
+                "--discount",
+                &discount,
+                "--k",
+                &k,
+            ],
+        );
         assert_eq!(got["policy"], d["policy"], "{d}");
         assert_eq!(got["state"], d["state"]);
         for v in got["values"].as_array().unwrap() {
@@ -92,15 +101,10 @@ fn build_and_decide_match_the_demo_vectors() {
 fn decide_by_index_and_default_k() {
     let dir = tempfile::tempdir().unwrap();
     let lib = build_demo(dir.path());
-    let o = fechner(&[
-        "decide",
-        lib.to_str().unwrap(),
-        "0",
-        "--discount",
-        r#"{"kind":"horizon","steps":6}"#,
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let got: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let got = decide_ok(
+        &lib,
+        &["0", "--discount", r#"{"kind":"horizon","steps":6}"#],
+    );
     assert_eq!(got["state"], json!("0,0"));
     assert_eq!(got["k"], json!(30));
     assert_eq!(got["policy"], json!("B"));
@@ -112,17 +116,16 @@ fn decide_by_index_and_default_k() {
 fn decide_in_a_terminal_state() {
     let dir = tempfile::tempdir().unwrap();
     let lib = build_demo(dir.path());
-    let o = fechner(&[
-        "decide",
-        lib.to_str().unwrap(),
-        "1,4",
-        "--discount",
-        r#"{"kind":"horizon","steps":6}"#,
-        "--k",
-        "exact",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let got: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let got = decide_ok(
+        &lib,
+        &[
+            "1,4",
+            "--discount",
+            r#"{"kind":"horizon","steps":6}"#,
+            "--k",
+            "exact",
+        ],
+    );
     assert_eq!(got["policy"], Value::Null);
     assert_eq!(got["action"], Value::Null);
     assert_eq!(got["value"], Value::Null);
