@@ -1060,7 +1060,7 @@ components:
             type: string
             minLength: 1
         id:
-          description: Any JSON value, echoed in the decision (useful in batches).
+          description: Any JSON value, echoed in the decision (useful in batches) as the client wrote it, less the whitespace between its tokens (numbers and escapes are kept as sent). An id whose escapes do not decode (a lone surrogate such as "\ud800") is refused with 422.
 
     PolicyValue:
       type: object

@@ -213,3 +213,89 @@ fn decision_values_are_weighted_sums() {
         }
     }
 }
+
+/// `DecisionView::write_json`, the service's hot path, writes exactly the
+/// bytes of the view's `Serialize` (serde_json's generic path, the oracle):
+/// every state, deterministic, stochastic and absent actions, subsets,
+/// names that need escaping, non-finite values and echoed ids.
+#[test]
+fn decision_writer_matches_serde() {
+    use fechner::library::{Decision, DecisionView};
+    use serde_json::value::RawValue;
+    let mut doc = to_value(&demo_library());
+    doc.as_object_mut().unwrap().remove("model");
+    doc["states"][1] = json!("a\"b\\c\né\u{1}\u{7f}\u{2028}");
+    doc["actions"][2] = json!("left\t→");
+    doc["policies"][1]["name"] = json!("Ä \"quoted\"");
+    doc["policies"][0]["actions"][0] = json!({"1": 0.25, "3": 0.75});
+    doc["policies"][0]["actions"][1] = json!({"0": 0.5, "2": 0.5});
+    let lib = Library::from_json_slice(doc.to_string().as_bytes(), "w.json").unwrap();
+    let ids: Vec<Option<Box<RawValue>>> = [
+        None,
+        Some("7"),
+        Some("\"x\\u00e9\\n\""),
+        Some("{ \"a\" : [1, 2.5e3 , null, \"b c\"] }"),
+        Some("123456789012345678901234567890"),
+    ]
+    .into_iter()
+    .map(|t| t.map(|t| RawValue::from_string(t.to_string()).unwrap()))
+    .collect();
+    let specs = [
+        (
+            Discount::Horizon {
+                steps: 6.0,
+                deadline: None,
+            },
+            Order::Exact,
+        ),
+        (
+            Discount::Hyperbolic {
+                rate: 0.3,
+                power: 1.0,
+                deadline: None,
+            },
+            Order::Post(5),
+        ),
+    ];
+    let subsets: [Option<&[usize]>; 3] = [None, Some(&[1]), Some(&[0, 1])];
+    let check = |d: &Decision, id: Option<&RawValue>| {
+        let view = DecisionView::new(&lib, d, id);
+        let mut fast = Vec::new();
+        view.write_json(&mut fast);
+        let oracle = serde_json::to_vec(&view).unwrap();
+        assert_eq!(
+            String::from_utf8_lossy(&fast),
+            String::from_utf8_lossy(&oracle)
+        );
+        serde_json::from_slice::<Value>(&fast).expect("valid JSON");
+    };
+    let mut checked = 0;
+    for (discount, k) in &specs {
+        let w = lib.weights(discount, *k).unwrap();
+        for s in 0..lib.n_states() {
+            for subset in subsets {
+                for id in &ids {
+                    check(&lib.decide(s, *k, &w, subset), id.as_deref());
+                    checked += 1;
+                }
+            }
+        }
+    }
+    for values in [
+        vec![(0, f64::NAN), (1, f64::INFINITY)],
+        vec![(0, -0.0), (1, -5e-324)],
+        vec![(0, 1e300), (1, f64::NEG_INFINITY)],
+    ] {
+        for chosen in [None, Some(0), Some(1)] {
+            let d = Decision {
+                state: 1,
+                k: Order::Post(1000),
+                chosen,
+                values: values.clone(),
+            };
+            check(&d, None);
+            checked += 1;
+        }
+    }
+    assert!(checked > 100, "{checked}");
+}

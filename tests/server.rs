@@ -1149,3 +1149,121 @@ async fn batch_items_too_deep_or_not_objects_fail_alone() {
     assert_eq!(results[2]["id"], 3);
     assert_eq!(results[2]["policy"], "B");
 }
+
+/// Each batch item's answer is, byte for byte, what `decide` answers for the
+/// same request alone (its problem, for an item that fails): the batch's
+/// shortcuts (spec text reused from the item before, states read from their
+/// text) change nothing.
+#[tokio::test]
+async fn batch_items_answer_as_decide_does() {
+    let app = spawn_app().await;
+    let items: Vec<&str> = vec![
+        r#"{"state": "0,0", "discount": {"kind": "horizon", "steps": 6}, "k": "exact", "id": 1}"#,
+        r#"{"state": 0, "discount": {"kind": "horizon", "steps": 6}, "k": "exact"}"#,
+        r#"{"state": 0, "discount": {"kind":"horizon","steps":6}, "k": "exact"}"#,
+        r#"{"state": "0\u002c1", "discount": {"kind": "horizon", "steps": 6}, "k": "exact"}"#,
+        r#"{"state": 3, "discount": {"kind": "horizon", "steps": 6}, "k": 30}"#,
+        r#"{"state": 3, "discount": {"kind": "horizon", "steps": 6}}"#,
+        r#"{"state": 3, "discount": {"kind": "horizon", "steps": 6}, "k": null}"#,
+        r#"{"state": 1.0, "discount": {"kind": "horizon", "steps": 6}}"#,
+        r#"{"state": -1, "discount": {"kind": "horizon", "steps": 6}}"#,
+        r#"{"state": 99999999999999999999999, "discount": {"kind": "horizon", "steps": 6}}"#,
+        r#"{"state": 14, "discount": {"kind": "horizon", "steps": 6}}"#,
+        r#"{"state": "14", "discount": {"kind": "horizon", "steps": 6}}"#,
+        r#"{"state": true, "discount": {"kind": "horizon", "steps": 6}}"#,
+        r#"{"state": 2, "discount": {"kind": "hyperbolic", "rate": 0.3}, "k": 5, "policies": ["B"]}"#,
+        r#"{"state": 2, "discount": {"kind": "hyperbolic", "rate": 0.3}, "k": 5, "policies": ["B", "B"]}"#,
+        r#"{"state": 2, "discount": {"kind": "hyperbolic", "rate": 0.3}, "k": 5000}"#,
+        r#"{"state": 2, "discount": {"kind": "hyperbolic", "rate": -1}, "k": 5}"#,
+        r#"{"state": 2, "discount": "soon"}"#,
+        r#"{"state": "1,0", "discount": {"kind": "window", "from": 2, "to": 9}, "id": {"trace": [1, "x"]}}"#,
+    ];
+    let body = format!(r#"{{"requests": [{}]}}"#, items.join(", "));
+    let r = app
+        .post_raw(
+            "/v1/libraries/demo/decide/batch",
+            body.into_bytes(),
+            Some("application/json"),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    #[derive(serde::Deserialize)]
+    struct Results {
+        results: Vec<Box<serde_json::value::RawValue>>,
+    }
+    let results: Results = serde_json::from_str(&r.text).expect("a batch answer");
+    assert_eq!(results.results.len(), items.len());
+    for (item, answer) in items.iter().zip(&results.results) {
+        let alone = app
+            .post_raw(
+                "/v1/libraries/demo/decide",
+                item.as_bytes().to_vec(),
+                Some("application/json"),
+            )
+            .await;
+        if alone.status == 200 {
+            assert_eq!(answer.get(), alone.text, "{item}");
+        } else {
+            assert_eq!(alone.status, 422, "{item}: {}", alone.text);
+            let answer: Value = serde_json::from_str(answer.get()).expect("JSON");
+            assert_eq!(answer["error"], alone.json(), "{item}");
+        }
+    }
+}
+
+/// An `id` comes back as the client wrote it, less the whitespace between
+/// its tokens (numbers beyond f64 and escapes kept as sent), from decide and
+/// from batch alike; an `id` whose escapes do not decode is refused rather
+/// than echoed into an answer a strict parser would reject.
+#[tokio::test]
+async fn ids_are_echoed_as_sent() {
+    let app = spawn_app().await;
+    let sent =
+        "{ \"n\" : [1, 2.50e0 ,\n \"a b\\u00e9\\\"\"], \"big\": 123456789012345678901234567890 }";
+    let echoed = r#""id":{"n":[1,2.50e0,"a b\u00e9\""],"big":123456789012345678901234567890}"#;
+    let item = format!(
+        r#"{{"state": "0,0", "discount": {{"kind": "horizon", "steps": 6}}, "id": {sent}}}"#
+    );
+    let alone = app
+        .post_raw(
+            "/v1/libraries/demo/decide",
+            item.clone().into_bytes(),
+            Some("application/json"),
+        )
+        .await;
+    assert_eq!(alone.status, 200, "{}", alone.text);
+    assert!(
+        alone.text.ends_with(&format!("{echoed}}}")),
+        "{}",
+        alone.text
+    );
+    let lone = r#"{"state": "0,0", "discount": {"kind": "horizon", "steps": 6}, "id": "x\ud800"}"#;
+    let refused = app
+        .post_raw(
+            "/v1/libraries/demo/decide",
+            lone.as_bytes().to_vec(),
+            Some("application/json"),
+        )
+        .await
+        .problem(422);
+    assert!(
+        refused["detail"]
+            .as_str()
+            .is_some_and(|d| d.starts_with("id:")),
+        "{refused}"
+    );
+    let batch = format!(r#"{{"requests": [{item}, {lone}]}}"#);
+    let r = app
+        .post_raw(
+            "/v1/libraries/demo/decide/batch",
+            batch.into_bytes(),
+            Some("application/json"),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    assert!(r.text.contains(echoed), "{}", r.text);
+    let results = r.json()["results"].as_array().cloned().unwrap_or_default();
+    assert_eq!(results.len(), 2, "{}", r.text);
+    assert_eq!(results[1]["error"]["status"], 422);
+    assert!(results[1].get("id").is_none());
+}

@@ -9,7 +9,7 @@ mod view;
 
 pub use flat::{Flat3, Nested};
 pub use safetensors::F32_PRECISION;
-pub use view::{DecisionView, KJson};
+pub use view::{compact_json, DecisionView, KJson};
 
 use crate::maths::discount::{Discount, Order, MAX_K};
 use crate::maths::inversion::{Inverter, DEFAULT_FIT};
@@ -637,26 +637,43 @@ impl Library {
         weights: &[f64],
         subset: Option<&[usize]>,
     ) -> Decision {
-        let values: Vec<(usize, f64)> = match subset {
-            Some(s) => s
-                .iter()
-                .map(|&p| (p, self.value(state, p, weights)))
-                .collect(),
-            None => (0..self.policies.len())
-                .map(|p| (p, self.value(state, p, weights)))
-                .collect(),
+        let mut d = Decision {
+            state,
+            k,
+            chosen: None,
+            values: Vec::with_capacity(subset.map_or(self.policies.len(), <[usize]>::len)),
         };
-        let acting = values
+        self.decide_into(state, k, weights, subset, &mut d);
+        d
+    }
+
+    /// [`Library::decide`] into `out`, reusing its `values` buffer (a batch
+    /// answers every item with one).
+    pub fn decide_into(
+        &self,
+        state: usize,
+        k: Order,
+        weights: &[f64],
+        subset: Option<&[usize]>,
+        out: &mut Decision,
+    ) {
+        out.state = state;
+        out.k = k;
+        out.values.clear();
+        match subset {
+            Some(s) => out
+                .values
+                .extend(s.iter().map(|&p| (p, self.value(state, p, weights)))),
+            None => out
+                .values
+                .extend((0..self.policies.len()).map(|p| (p, self.value(state, p, weights)))),
+        }
+        let acting = out
+            .values
             .iter()
             .copied()
             .filter(|&(p, _)| self.policies[p].actions[state].acts());
-        let chosen = crate::maths::argmax_with_ties(acting);
-        Decision {
-            state,
-            k,
-            chosen,
-            values,
-        }
+        out.chosen = crate::maths::argmax_with_ties(acting);
     }
 
     /// The decision as the JSON object of contract §7.

@@ -3,27 +3,22 @@
 
 use super::cache::WeightKey;
 use super::error::{ApiError, Problem};
-use super::extract::{JsonBody, PathParam};
+use super::extract::{parse_json, JsonBody, JsonBytes, PathParam};
 use super::libraries::library;
 use super::state::{AppState, LoadedLibrary};
-use crate::library::{Decision, DecisionView, Library};
+use crate::library::{compact_json, Decision, DecisionView, Library};
 use crate::maths::discount::{Discount, Order};
 use axum::body::Body;
 use axum::extract::State;
 use axum::http::{header, HeaderValue};
 use axum::response::{IntoResponse, Response};
-use axum::Json;
-use serde::ser::{SerializeMap, SerializeSeq};
-use serde::{Deserialize, Serialize, Serializer};
+use serde::Deserialize;
 use serde_json::value::RawValue;
 use serde_json::Value;
 use std::sync::Arc;
 
 /// Most requests in one batch.
 pub const MAX_BATCH_ITEMS: usize = 10_000;
-
-/// Batches at least this long are answered off the async threads.
-const BLOCKING_BATCH_ITEMS: usize = 64;
 
 /// A decide request (contract §7).
 #[derive(Debug, Deserialize)]
@@ -36,23 +31,42 @@ pub struct DecideRequest {
     #[serde(default)]
     policies: Option<Vec<String>>,
     #[serde(default)]
-    id: Option<Value>,
+    id: Option<Box<RawValue>>,
 }
 
-/// `{"requests": [...]}`.
+/// `{"requests": [...]}`, borrowing from the body.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct BatchRequest {
+struct BatchRequest<'a> {
     // Items stay unparsed text until their turn: one parse each, straight
     // into a request, with no intermediate `Value` tree for the whole batch.
-    requests: Vec<Box<RawValue>>,
+    #[serde(borrow)]
+    requests: Vec<&'a RawValue>,
+}
+
+/// A batch item: a decide request whose fields stay text until used, so
+/// that an item repeating the previous item's spec (the common case) costs
+/// neither its parse nor a cache lookup.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BatchItemRequest<'a> {
+    #[serde(borrow)]
+    state: &'a RawValue,
+    #[serde(borrow)]
+    discount: &'a RawValue,
+    #[serde(default, borrow)]
+    k: Option<&'a RawValue>,
+    #[serde(default)]
+    policies: Option<Vec<String>>,
+    #[serde(default, borrow)]
+    id: Option<&'a RawValue>,
 }
 
 /// A batch item's `id`, read on its own when the item is not a valid request.
 #[derive(Deserialize)]
-struct ItemId {
-    #[serde(default)]
-    id: Option<Value>,
+struct ItemId<'a> {
+    #[serde(default, borrow)]
+    id: Option<&'a RawValue>,
 }
 
 /// A request's `state`, as 422 if unknown.
@@ -146,48 +160,6 @@ pub fn decide_prepared(
     Ok(decision)
 }
 
-/// The last `(discount, k)` of a batch that was answered, as sent, with its
-/// order and weights: batches mostly repeat one spec, and an item whose
-/// `discount` and `k` equal the previous item's needs neither their parse
-/// nor a cache lookup.
-struct LastSpec {
-    discount: Value,
-    k: Option<Value>,
-    order: Order,
-    weights: Arc<[f64]>,
-}
-
-/// [`decide_request`] for a batch item, reusing `last` when the item's spec
-/// is the same JSON.
-fn decide_batch_item(
-    state: &AppState,
-    loaded: &LoadedLibrary,
-    req: DecideRequest,
-    last: &mut Option<LastSpec>,
-) -> Result<Decision, ApiError> {
-    let lib = &loaded.lib;
-    let s = resolve_state(lib, &req.state)?;
-    let (order, weights) = match last {
-        Some(l) if l.discount == req.discount && l.k == req.k => (l.order, Arc::clone(&l.weights)),
-        _ => {
-            let discount = Discount::from_json(&req.discount, "discount")?;
-            let order = prepare_k(lib, req.k.as_ref())?;
-            let weights = cached_weights(state, loaded, order, discount)?;
-            *last = Some(LastSpec {
-                discount: req.discount,
-                k: req.k,
-                order,
-                weights: Arc::clone(&weights),
-            });
-            (order, weights)
-        }
-    };
-    let subset = prepare_subset(lib, req.policies.as_deref())?;
-    let decision = lib.decide(s, order, &weights, subset.as_deref());
-    loaded.decisions.record(decision.chosen);
-    Ok(decision)
-}
-
 /// Validates and answers one decide request.
 fn decide_request(
     state: &AppState,
@@ -209,48 +181,45 @@ pub async fn decide(
     JsonBody(req): JsonBody<DecideRequest>,
 ) -> Result<Response, ApiError> {
     let loaded = library(&state, &id)?;
+    if let Some(id) = &req.id {
+        check_id(id)?;
+    }
     let decision = decide_request(&state, &loaded, &req)?;
-    Ok(Json(DecisionView::new(&loaded.lib, &decision, req.id.as_ref())).into_response())
+    let mut body = Vec::with_capacity(128 * (decision.values.len() + 1));
+    DecisionView::new(&loaded.lib, &decision, req.id.as_deref()).write_json(&mut body);
+    Ok(json_response(body))
 }
 
-/// `POST /v1/libraries/{id}/decide/batch`.
-pub async fn batch(
-    State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
-    JsonBody(req): JsonBody<BatchRequest>,
-) -> Result<Response, ApiError> {
-    let loaded = library(&state, &id)?;
-    let n = req.requests.len();
-    if n > MAX_BATCH_ITEMS {
-        return Err(ApiError::invalid(
-            "requests",
-            format!("{n} requests is more than the {MAX_BATCH_ITEMS} a batch may hold: split it"),
-        ));
-    }
-    let body = if n >= BLOCKING_BATCH_ITEMS {
-        let st = state.clone();
-        tokio::task::spawn_blocking(move || run_batch(&st, &loaded, req.requests))
-            .await
-            .map_err(|e| ApiError::Internal(format!("batch task failed: {e}")))??
-    } else {
-        run_batch(&state, &loaded, req.requests)?
-    };
+/// A JSON body already written.
+fn json_response(body: Vec<u8>) -> Response {
     let mut resp = Body::from(body).into_response();
     resp.headers_mut().insert(
         header::CONTENT_TYPE,
         HeaderValue::from_static("application/json"),
     );
-    Ok(resp)
+    resp
 }
 
-enum Outcome {
-    Decided(Decision),
-    Failed(Problem),
-}
+/// Batches with bodies at least this long are answered off the async
+/// threads (about 64 items).
+const BLOCKING_BATCH_BYTES: usize = 4096;
 
-struct BatchItem {
-    id: Option<Value>,
-    outcome: Outcome,
+/// `POST /v1/libraries/{id}/decide/batch`.
+pub async fn batch(
+    State(state): State<AppState>,
+    PathParam(id): PathParam<String>,
+    JsonBytes(bytes): JsonBytes,
+) -> Result<Response, ApiError> {
+    let loaded = library(&state, &id)?;
+    let body = if bytes.len() >= BLOCKING_BATCH_BYTES {
+        let st = state.clone();
+        tokio::task::spawn_blocking(move || run_batch(&st, &loaded, &bytes))
+            .await
+            .map_err(|e| ApiError::Internal(format!("batch task failed: {e}")))??
+    } else {
+        run_batch(&state, &loaded, &bytes)?
+    };
+    Ok(json_response(body))
 }
 
 /// Deepest nesting of one batch item. The response wraps an echoed `id` in
@@ -285,103 +254,204 @@ fn nesting_depth(text: &str) -> usize {
     deepest
 }
 
-/// One batch item, from its JSON text: the decision, or its own problem.
-fn batch_item(
+/// Checks an `id` before it is echoed: its text must read back in any JSON
+/// parser, and raw text lets through escapes that don't decode (a lone
+/// surrogate, `"\ud800"`), which a full parse refuses. Only text with an
+/// escape needs that parse.
+fn check_id(id: &RawValue) -> Result<(), ApiError> {
+    if id.get().contains('\\') {
+        serde_json::from_str::<Value>(id.get())
+            .map_err(|e| ApiError::invalid("id", e.to_string()))?;
+    }
+    Ok(())
+}
+
+/// Parses a value that is already known to be valid JSON text.
+fn reparse(raw: &RawValue, path: &str) -> Result<Value, ApiError> {
+    serde_json::from_str(raw.get()).map_err(|e| ApiError::invalid(path, e.to_string()))
+}
+
+/// A batch item's `state`: indices and labels without escapes are read from
+/// the text; anything else (and every error) goes through [`resolve_state`].
+fn resolve_raw_state(lib: &Library, raw: &RawValue) -> Result<usize, ApiError> {
+    let text = raw.get();
+    let quick = match text.as_bytes() {
+        [b'0'..=b'9', ..] => text.parse::<usize>().ok().filter(|&s| s < lib.n_states()),
+        [b'"', label @ .., b'"'] if !label.contains(&b'\\') => std::str::from_utf8(label)
+            .ok()
+            .and_then(|l| lib.state_by_label(l)),
+        _ => None,
+    };
+    match quick {
+        Some(s) => Ok(s),
+        None => resolve_state(lib, &reparse(raw, "state")?),
+    }
+}
+
+/// The `(discount, k)` a batch answered last, as sent, with its order and
+/// weights: batches mostly repeat one spec.
+struct LastSpec<'a> {
+    discount: &'a str,
+    k: Option<&'a str>,
+    order: Order,
+    weights: Arc<[f64]>,
+}
+
+/// What answering a batch reuses from item to item.
+struct BatchScratch<'a> {
+    last: Option<LastSpec<'a>>,
+    decision: Decision,
+    /// Decisions per chosen policy, then those where none acted: counted
+    /// here, added to the metrics once per batch.
+    chosen: Vec<u64>,
+}
+
+/// Answers a parsed batch item into `scratch.decision`.
+fn decide_batch_item<'a>(
+    state: &AppState,
+    loaded: &LoadedLibrary,
+    req: &BatchItemRequest<'a>,
+    scratch: &mut BatchScratch<'a>,
+) -> Result<(), ApiError> {
+    let lib = &loaded.lib;
+    let s = resolve_raw_state(lib, req.state)?;
+    let (discount, k) = (req.discount.get(), req.k.map(RawValue::get));
+    let fresh = match &scratch.last {
+        Some(l) => l.discount != discount || l.k != k,
+        None => true,
+    };
+    if fresh {
+        let parsed = Discount::from_json(&reparse(req.discount, "discount")?, "discount")?;
+        let k_value = req.k.map(|k| reparse(k, "k")).transpose()?;
+        let order = prepare_k(lib, k_value.as_ref())?;
+        let weights = cached_weights(state, loaded, order, parsed)?;
+        scratch.last = Some(LastSpec {
+            discount,
+            k,
+            order,
+            weights,
+        });
+    }
+    let Some(last) = &scratch.last else {
+        return Err(ApiError::Internal("a batch lost its weights".into()));
+    };
+    let subset = prepare_subset(lib, req.policies.as_deref())?;
+    lib.decide_into(
+        s,
+        last.order,
+        &last.weights,
+        subset.as_deref(),
+        &mut scratch.decision,
+    );
+    let slot = scratch
+        .decision
+        .chosen
+        .unwrap_or(lib.policies.len())
+        .min(scratch.chosen.len() - 1);
+    scratch.chosen[slot] += 1;
+    Ok(())
+}
+
+/// Appends `{"error": problem, "id"?}`.
+fn write_item_error(out: &mut Vec<u8>, problem: &Problem, id: Option<&RawValue>) {
+    out.extend_from_slice(b"{\"error\":");
+    // Writing a problem (strings and a number) into a Vec cannot fail.
+    let _infallible = serde_json::to_writer(&mut *out, problem);
+    if let Some(id) = id {
+        out.extend_from_slice(b",\"id\":");
+        out.extend_from_slice(compact_json(id.get()).as_bytes());
+    }
+    out.push(b'}');
+}
+
+/// Answers batch item `i`, from its JSON text, into `out`: the decision, or
+/// its own problem.
+fn batch_item<'a>(
     state: &AppState,
     loaded: &LoadedLibrary,
     i: usize,
-    text: &str,
-    last: &mut Option<LastSpec>,
-) -> BatchItem {
-    let failed = |id: Option<Value>, detail: String| BatchItem {
-        id,
-        outcome: Outcome::Failed(ApiError::invalid(format!("requests[{i}]"), detail).problem()),
+    text: &'a str,
+    scratch: &mut BatchScratch<'a>,
+    out: &mut Vec<u8>,
+) {
+    let failed = |out: &mut Vec<u8>, id: Option<&RawValue>, detail: String| {
+        let problem = ApiError::invalid(format!("requests[{i}]"), detail).problem();
+        write_item_error(out, &problem, id);
     };
     if !text.starts_with('{') {
         return failed(
+            out,
             None,
             "must be a decide request: an object {\"state\", \"discount\", …}".into(),
         );
     }
     if nesting_depth(text) > MAX_ITEM_DEPTH {
         return failed(
+            out,
             None,
             format!("is nested more than {MAX_ITEM_DEPTH} levels deep"),
         );
     }
-    match serde_json::from_str::<DecideRequest>(text) {
+    match serde_json::from_str::<BatchItemRequest<'a>>(text) {
         Err(e) => {
-            let id = serde_json::from_str::<ItemId>(text)
+            let id = serde_json::from_str::<ItemId<'a>>(text)
                 .ok()
                 .and_then(|x| x.id)
-                .filter(|v| !v.is_null());
-            failed(id, e.to_string())
+                .filter(|id| check_id(id).is_ok());
+            failed(out, id, e.to_string());
         }
-        Ok(mut req) => {
-            let id = req.id.take().filter(|v| !v.is_null());
-            let outcome = match decide_batch_item(state, loaded, req, last) {
-                Ok(d) => Outcome::Decided(d),
-                Err(e) => Outcome::Failed(e.problem()),
-            };
-            BatchItem { id, outcome }
+        Ok(req) => {
+            if let Some(Err(e)) = req.id.map(check_id) {
+                return write_item_error(out, &e.problem(), None);
+            }
+            match decide_batch_item(state, loaded, &req, scratch) {
+                Ok(()) => {
+                    DecisionView::new(&loaded.lib, &scratch.decision, req.id).write_json(out);
+                }
+                Err(e) => write_item_error(out, &e.problem(), req.id),
+            }
         }
     }
 }
 
+/// Parses and answers a whole batch body.
 fn run_batch(
     state: &AppState,
     loaded: &Arc<LoadedLibrary>,
-    requests: Vec<Box<RawValue>>,
+    body: &[u8],
 ) -> Result<Vec<u8>, ApiError> {
-    let mut last = None;
-    let items: Vec<BatchItem> = requests
-        .into_iter()
-        .enumerate()
-        .map(|(i, raw)| batch_item(state, loaded, i, raw.get(), &mut last))
-        .collect();
-    let body = BatchBody {
-        lib: &loaded.lib,
-        items: &items,
-    };
-    serde_json::to_vec(&body).map_err(|e| ApiError::Internal(format!("cannot encode a batch: {e}")))
-}
-
-struct BatchBody<'a> {
-    lib: &'a Library,
-    items: &'a [BatchItem],
-}
-
-impl Serialize for BatchBody<'_> {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        struct Results<'a>(&'a BatchBody<'a>);
-        impl Serialize for Results<'_> {
-            fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-                let mut seq = s.serialize_seq(Some(self.0.items.len()))?;
-                for item in self.0.items {
-                    match &item.outcome {
-                        Outcome::Decided(d) => seq.serialize_element(&DecisionView::new(
-                            self.0.lib,
-                            d,
-                            item.id.as_ref(),
-                        ))?,
-                        Outcome::Failed(p) => seq.serialize_element(&ItemError {
-                            error: p,
-                            id: item.id.as_ref(),
-                        })?,
-                    }
-                }
-                seq.end()
-            }
-        }
-        let mut map = s.serialize_map(Some(1))?;
-        map.serialize_entry("results", &Results(self))?;
-        map.end()
+    let req: BatchRequest = parse_json(body)?;
+    let n = req.requests.len();
+    if n > MAX_BATCH_ITEMS {
+        return Err(ApiError::invalid(
+            "requests",
+            format!("{n} requests is more than the {MAX_BATCH_ITEMS} a batch may hold: split it"),
+        ));
     }
-}
-
-#[derive(Serialize)]
-struct ItemError<'a> {
-    error: &'a Problem,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    id: Option<&'a Value>,
+    let lib = &loaded.lib;
+    let mut scratch = BatchScratch {
+        last: None,
+        decision: Decision {
+            state: 0,
+            k: lib.default_k,
+            chosen: None,
+            values: Vec::with_capacity(lib.policies.len()),
+        },
+        chosen: vec![0; lib.policies.len() + 1],
+    };
+    let mut out = Vec::with_capacity(1024);
+    out.extend_from_slice(b"{\"results\":[");
+    for (i, raw) in req.requests.iter().enumerate() {
+        if i > 0 {
+            out.push(b',');
+        }
+        batch_item(state, loaded, i, raw.get(), &mut scratch, &mut out);
+        if i == 0 {
+            // Room for the rest at the first item's size, plus a margin.
+            out.reserve((out.len() + out.len() / 8) * (n - 1));
+        }
+    }
+    out.extend_from_slice(b"]}");
+    loaded.decisions.record_counts(&scratch.chosen);
+    Ok(out)
 }

@@ -8,7 +8,7 @@ use axum::extract::{FromRequest, FromRequestParts, Request};
 use axum::http::header::CONTENT_TYPE;
 use axum::http::request::Parts;
 use axum::http::{HeaderMap, StatusCode};
-use serde::de::DeserializeOwned;
+use serde::de::{Deserialize, DeserializeOwned};
 
 /// A JSON body: 415 unless the content type is JSON, 413 over the route's
 /// body limit, 400 if it is not JSON, 422 if it is JSON of the wrong shape
@@ -43,7 +43,7 @@ fn body_error(rejection: BytesRejection, limit: usize) -> ApiError {
 }
 
 /// Parses JSON, telling syntax (400) from shape (422).
-pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+pub fn parse_json<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<T, ApiError> {
     serde_json::from_slice(bytes).map_err(|e| match e.classify() {
         serde_json::error::Category::Data => ApiError::invalid("", e.to_string()),
         _ => ApiError::MalformedJson(e.to_string()),
@@ -57,14 +57,28 @@ where
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
+        let JsonBytes(bytes) = JsonBytes::from_request(req, state).await?;
+        parse_json(&bytes).map(JsonBody)
+    }
+}
+
+/// A JSON request's body, unparsed: [`JsonBody`]'s checks of content type
+/// and size, for handlers that parse it themselves (borrowing from it).
+#[derive(Debug)]
+pub struct JsonBytes(pub Bytes);
+
+impl FromRequest<AppState> for JsonBytes {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
         if !is_json(req.headers()) {
             return Err(ApiError::UnsupportedMediaType);
         }
         let limit = state.config().body_limit_for(req.uri().path());
-        let bytes = Bytes::from_request(req, state)
+        Bytes::from_request(req, state)
             .await
-            .map_err(|r| body_error(r, limit))?;
-        parse_json(&bytes).map(JsonBody)
+            .map(JsonBytes)
+            .map_err(|r| body_error(r, limit))
     }
 }
 

@@ -114,6 +114,20 @@ impl DecisionCounters {
             None => self.none.fetch_add(1, Ordering::Relaxed),
         };
     }
+
+    /// Counts many decisions at once: `counts[p]` chose policy p, and the
+    /// last entry (at the number of policies) counts those where none acted.
+    pub fn record_counts(&self, counts: &[u64]) {
+        for (p, &n) in counts.iter().enumerate() {
+            if n == 0 {
+                continue;
+            }
+            match self.chosen.get(p) {
+                Some(c) => c.fetch_add(n, Ordering::Relaxed),
+                None => self.none.fetch_add(n, Ordering::Relaxed),
+            };
+        }
+    }
 }
 
 /// Every counter of the service.
