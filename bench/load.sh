@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Load test of fechner serve on loopback, with wrk, in one run: GET /healthz (the floor),
-# POST decide with one cached spec, POST decide with a new horizon on every request,
+# POST decide with one cached spec, POST decide with a new horizon on every request (a
+# second server with its weight cache off, so that every request computes its weights),
 # episode steps (EPISODE_COUNT episodes created with curl, stepped round-robin), and
 # decide/batch (BATCH_ITEMS items a request, BATCH_CONNECTIONS connections). Prints a
 # markdown table of requests/s, p50 and p99 latency, their ratios to /healthz, and the
@@ -49,37 +50,46 @@ target_dir="${CARGO_TARGET_DIR:-$repo/target}"
 bin="$target_dir/release/fechner"
 
 work="$(mktemp -d)"
-server_pid=""
+server_pids=()
 cleanup() {
-  if [[ -n "$server_pid" ]] && kill -0 "$server_pid" 2>/dev/null; then
-    kill "$server_pid" 2>/dev/null || true
-    wait "$server_pid" 2>/dev/null || true
-  fi
+  for pid in "${server_pids[@]}"; do
+    if kill -0 "$pid" 2>/dev/null; then
+      kill "$pid" 2>/dev/null || true
+      wait "$pid" 2>/dev/null || true
+    fi
+  done
   rm -rf "$work"
 }
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 
-# Without FECHNER_POLICIES, a policies directory that does not exist: the server serves its
-# built-in library. Port 0: the kernel picks a free port, which the server prints.
-NO_COLOR=1 RUST_LOG="${RUST_LOG:-warn,fechner=info}" \
-  "$bin" serve --addr 127.0.0.1:0 --policies "${FECHNER_POLICIES:-$work/no-policies}" >"$work/server.log" 2>&1 &
-server_pid=$!
+# start_server NAME [serve options…]: starts `fechner serve` on a free port (port 0: the
+# kernel picks one, which the server prints), waits until it is ready, and sets
+# base_NAME to its URL. Without FECHNER_POLICIES, a policies directory that does not
+# exist: the server serves its built-in library.
+start_server() {
+  local name="$1" log="$work/server-$1.log" addr="" pid
+  shift
+  NO_COLOR=1 RUST_LOG="${RUST_LOG:-warn,fechner=info}" \
+    "$bin" serve --addr 127.0.0.1:0 --policies "${FECHNER_POLICIES:-$work/no-policies}" "$@" >"$log" 2>&1 &
+  pid=$!
+  server_pids+=("$pid")
+  for _ in $(seq 1 300); do
+    addr="$(sed -n 's/.*listening on[^0-9]*\(127\.0\.0\.1:[0-9][0-9]*\).*/\1/p' "$log" | head -n 1)"
+    [[ -n "$addr" ]] && break
+    kill -0 "$pid" 2>/dev/null || { echo "the server exited:" >&2; cat "$log" >&2; exit 1; }
+    sleep 0.1
+  done
+  [[ -n "$addr" ]] || { echo "the server printed no address within 30 s:" >&2; cat "$log" >&2; exit 1; }
+  for _ in $(seq 1 300); do
+    [[ "$(curl -s -o /dev/null -w '%{http_code}' "http://$addr/readyz")" == 200 ]] && break
+    sleep 0.1
+  done
+  printf -v "base_$name" '%s' "http://$addr"
+}
 
-addr=""
-for _ in $(seq 1 300); do
-  addr="$(sed -n 's/.*listening on[^0-9]*\(127\.0\.0\.1:[0-9][0-9]*\).*/\1/p' "$work/server.log" | head -n 1)"
-  [[ -n "$addr" ]] && break
-  kill -0 "$server_pid" 2>/dev/null || { echo "the server exited:" >&2; cat "$work/server.log" >&2; exit 1; }
-  sleep 0.1
-done
-[[ -n "$addr" ]] || { echo "the server printed no address within 30 s:" >&2; cat "$work/server.log" >&2; exit 1; }
-base="http://$addr"
-
-for _ in $(seq 1 300); do
-  [[ "$(curl -s -o /dev/null -w '%{http_code}' "$base/readyz")" == 200 ]] && break
-  sleep 0.1
-done
+start_server main
+base="$base_main"
 decide_body="{\"state\": \"$DECIDE_STATE\", \"discount\": {\"kind\": \"horizon\", \"steps\": 20}}"
 for check in "$base/healthz" "$base/readyz"; do
   curl -sS --fail-with-body -o /dev/null "$check"
@@ -88,8 +98,11 @@ curl -sS --fail-with-body -o /dev/null --json "$decide_body" "$base/v1/libraries
 
 # The library's size: policies per batch item, and the states the batch cycles over.
 curl -sS --fail-with-body -o "$work/summary.json" "$base/v1/libraries/$FECHNER_LIBRARY"
-read -r n_policies n_states < <(python3 -c 'import json, sys; d = json.load(open(sys.argv[1])); print(len(d["policies"]), d["states"])' "$work/summary.json")
+read -r n_policies n_states horizon < <(python3 -c 'import json, sys; d = json.load(open(sys.argv[1])); print(len(d["policies"]), d["states"], d["horizon"])' "$work/summary.json")
 export BATCH_STATES="$n_states"
+# New horizons are drawn from 1..2H: beyond about 2H every weight over τ = 1..H is 1 to
+# within e^-42 and costs next to nothing, so a run there would not pay for new weights.
+export HORIZON_SPAN="$((2 * horizon))"
 
 # Episodes to step: a horizon far beyond the steps a run takes, so that every step is a
 # real decision on a new (shifted) spec, whose weights each episode after the first finds
@@ -142,7 +155,14 @@ load_before="$(cut -d' ' -f1-3 /proc/loadavg)"
 names=(healthz decide decide-new-horizon episode-step batch)
 run healthz "$CONNECTIONS" "$base/healthz"
 run decide "$CONNECTIONS" --script "$here/decide.lua" "$base"
-run decide-new-horizon "$CONNECTIONS" --script "$here/decide-new-horizon.lua" "$base"
+# New horizons on a second server whose weight cache is off: every request computes its
+# weights (the miss count from its /metrics is checked against the requests wrk sent).
+start_server nocache --weight-cache-entries 0
+run decide-new-horizon "$CONNECTIONS" --script "$here/decide-new-horizon.lua" "$base_nocache"
+nocache_misses="$(curl -sS --fail-with-body "$base_nocache/metrics" | awk '$1 == "fechner_weight_cache_misses_total" { print $2 }')"
+nocache_requests="$(awk '/requests in/ { print $1; exit }' "$work/decide-new-horizon.txt")"
+kill "${server_pids[1]}" 2>/dev/null || true
+wait "${server_pids[1]}" 2>/dev/null || true
 run episode-step "$CONNECTIONS" --script "$here/episode-step.lua" "$base"
 run batch "$BATCH_CONNECTIONS" --script "$here/decide-batch.lua" "$base"
 
@@ -188,6 +208,7 @@ done
 echo
 decide_p99="$(field decide p99)"
 echo "p99 of decide at ${CONNECTIONS} connections: ${decide_p99} ms (target < 2 ms: $(meets "$decide_p99" "<" 2)); /healthz's own p99 is ${base_p99} ms, so host jitter alone is $(meets "$base_p99" "<" 2 | sed 's/yes/within/;s/no/above/') the target; ratio $(ratio "$decide_p99" "$base_p99")"
+echo "new horizons: ${nocache_misses:-?} weight vectors computed for ${nocache_requests:-?} requests (the cache was off), steps 1..${HORIZON_SPAN}"
 echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
 if [[ "$status" != 0 ]]; then
   echo >&2

@@ -7,7 +7,7 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use fechner::build::{build, BuildOptions};
-use fechner::library::Library;
+use fechner::library::{DecisionView, Library};
 use fechner::maths::discount::{Discount, Order};
 use serde_json::{json, Value};
 use std::hint::black_box;
@@ -63,8 +63,15 @@ fn bench_decide(c: &mut Criterion) {
     group.bench_function("cached_weights", |b| {
         b.iter(|| lib.decide(black_box(start), k, black_box(&weights), None))
     });
+    // The decision and its JSON as the service writes it.
+    let mut out = Vec::with_capacity(1024);
     group.bench_function("cached_weights_with_json", |b| {
-        b.iter(|| lib.decision_json(&lib.decide(black_box(start), k, black_box(&weights), None)))
+        b.iter(|| {
+            out.clear();
+            let d = lib.decide(black_box(start), k, black_box(&weights), None);
+            DecisionView::new(&lib, &d, None).write_json(&mut out);
+            out.len()
+        })
     });
     let mut steps = 0u32;
     group.bench_function("new_horizon_weights_and_decide", |b| {
@@ -129,6 +136,21 @@ fn bench_decide(c: &mut Criterion) {
                 chosen += d.chosen.unwrap_or(0);
             }
             chosen
+        })
+    });
+    // The same batch with its answer written, as decide/batch does: one
+    // decision buffer reused, every decision's JSON appended to one body.
+    let mut body = Vec::with_capacity(1 << 20);
+    group.bench_function("batch_1000_cached_weights_with_json", |b| {
+        b.iter(|| {
+            body.clear();
+            let mut d = lib.decide(start, k, &weights, None);
+            for i in 0..1000 {
+                lib.decide_into(black_box(i % n), k, &weights, None, &mut d);
+                DecisionView::new(&lib, &d, None).write_json(&mut body);
+                body.push(b',');
+            }
+            body.len()
         })
     });
     group.finish();

@@ -269,8 +269,10 @@ fn saturated_tail_pair(k: u32, tau: f64, b: f64, (x_lo, x_hi): (f64, f64)) -> (f
 const HORNER_MAX_N: u32 = 160;
 
 /// `P[Poisson(x) ≤ n] = e^{−x} Σ_{i≤n} xⁱ/i!` by Horner's rule on a table of
-/// 1/i!: n + 1 fused steps and one exp, against a tail sum whose every term
-/// needs a division. All terms are positive, so the result has a relative
+/// 1/i!: n + 1 multiply-adds and one exp, against a tail sum whose every
+/// term needs a division. (Plain `a·x + c`, not `mul_add`: without FMA in
+/// the target's baseline, `mul_add` is a call into a software fma, which
+/// made it the most expensive part of new weights.) All terms are positive, so the result has a relative
 /// error of a few n·ε, about 1e-14 absolute at worst: the accuracy the
 /// window weights need (differences of values near 1). `None` for n above
 /// [`HORNER_MAX_N`] or x outside (0, 600].
@@ -291,10 +293,7 @@ fn poisson_cdf_horner(n: u32, x: f64) -> Option<f64> {
         t
     });
     let coeffs = table.get(..=n as usize)?;
-    let sum = coeffs
-        .iter()
-        .rev()
-        .fold(0.0f64, |acc, &c| acc.mul_add(x, c));
+    let sum = coeffs.iter().rev().fold(0.0f64, |acc, &c| acc * x + c);
     Some((sum * (-x).exp()).clamp(0.0, 1.0))
 }
 
