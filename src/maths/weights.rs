@@ -247,7 +247,9 @@ fn tail_pair(k: u32, tau: f64, b: f64) -> (f64, f64) {
 
 /// [`tail_pair`] that skips the Poisson sum where `x = kτ/b` lies outside
 /// `(x_lo, x_hi)` of [`saturation_bounds`]: there the pair is within e^{−42}
-/// of `(1, 0)` (x ≤ x_lo) or `(0, 1)` (x ≥ x_hi).
+/// of `(1, 0)` (x ≤ x_lo) or `(0, 1)` (x ≥ x_hi). One τ at a time: the
+/// oracle that [`tail_pairs`], which the weights use, is held to bit for bit.
+#[cfg(test)]
 fn saturated_tail_pair(k: u32, tau: f64, b: f64, (x_lo, x_hi): (f64, f64)) -> (f64, f64) {
     if b <= 0.0 {
         return (0.0, 1.0);
@@ -268,20 +270,10 @@ fn saturated_tail_pair(k: u32, tau: f64, b: f64, (x_lo, x_hi): (f64, f64)) -> (f
 /// f64 and `Σ xⁱ/i!` ≤ eˣ cannot overflow for the x it is used at.
 const HORNER_MAX_N: u32 = 160;
 
-/// `P[Poisson(x) ≤ n] = e^{−x} Σ_{i≤n} xⁱ/i!` by Horner's rule on a table of
-/// 1/i!: n + 1 multiply-adds and one exp, against a tail sum whose every
-/// term needs a division. (Plain `a·x + c`, not `mul_add`: without FMA in
-/// the target's baseline, `mul_add` is a call into a software fma, which
-/// made it the most expensive part of new weights.) All terms are positive, so the result has a relative
-/// error of a few n·ε, about 1e-14 absolute at worst: the accuracy the
-/// window weights need (differences of values near 1). `None` for n above
-/// [`HORNER_MAX_N`] or x outside (0, 600].
-fn poisson_cdf_horner(n: u32, x: f64) -> Option<f64> {
+/// `1/i!` for i = 0..=[`HORNER_MAX_N`].
+fn inverse_factorials() -> &'static [f64] {
     static INV_FACTORIAL: OnceLock<Vec<f64>> = OnceLock::new();
-    if n > HORNER_MAX_N || !(x > 0.0 && x <= 600.0) {
-        return None;
-    }
-    let table = INV_FACTORIAL.get_or_init(|| {
+    INV_FACTORIAL.get_or_init(|| {
         let mut t = Vec::with_capacity(HORNER_MAX_N as usize + 1);
         let mut f = 1.0f64;
         for i in 0..=HORNER_MAX_N {
@@ -291,10 +283,113 @@ fn poisson_cdf_horner(n: u32, x: f64) -> Option<f64> {
             t.push(f);
         }
         t
-    });
-    let coeffs = table.get(..=n as usize)?;
+    })
+}
+
+/// Whether [`poisson_cdf_horner`] answers at `x`.
+fn horner_domain(x: f64) -> bool {
+    x > 0.0 && x <= 600.0
+}
+
+/// `P[Poisson(x) ≤ n] = e^{−x} Σ_{i≤n} xⁱ/i!` by Horner's rule on a table of
+/// 1/i!: n + 1 multiply-adds and one exp, against a tail sum whose every
+/// term needs a division. (Plain `a·x + c`, not `mul_add`: without FMA in
+/// the target's baseline, `mul_add` is a call into a software fma, which
+/// made it the most expensive part of new weights.) All terms are positive,
+/// so the result has a relative error of a few n·ε, about 1e-14 absolute at
+/// worst: the accuracy the window weights need (differences of values near
+/// 1). `None` for n above [`HORNER_MAX_N`] or x outside (0, 600].
+fn poisson_cdf_horner(n: u32, x: f64) -> Option<f64> {
+    if n > HORNER_MAX_N || !horner_domain(x) {
+        return None;
+    }
+    let coeffs = inverse_factorials().get(..=n as usize)?;
     let sum = coeffs.iter().rev().fold(0.0f64, |acc, &c| acc * x + c);
     Some((sum * (-x).exp()).clamp(0.0, 1.0))
+}
+
+/// Points [`poisson_cdf_horner_lanes`] takes at once.
+const LANES: usize = 8;
+
+/// [`poisson_cdf_horner`] at [`LANES`] points at once, with `coeffs` its
+/// table up to n ≤ [`HORNER_MAX_N`]: independent chains of multiply-adds
+/// keep the FPU busy where one chain waits on each step's latency. Each
+/// lane does exactly the scalar operations, so the results are the same
+/// bits. Lanes outside the domain are computed at x = 1 and must be
+/// discarded by the caller.
+fn poisson_cdf_horner_lanes(coeffs: &[f64], xs: [f64; LANES]) -> [f64; LANES] {
+    let xs = xs.map(|x| if horner_domain(x) { x } else { 1.0 });
+    let mut acc = [0.0f64; LANES];
+    for &c in coeffs.iter().rev() {
+        for (a, &x) in acc.iter_mut().zip(&xs) {
+            *a = *a * x + c;
+        }
+    }
+    let mut out = [0.0; LANES];
+    for ((o, a), x) in out.iter_mut().zip(acc).zip(xs) {
+        *o = (a * (-x).exp()).clamp(0.0, 1.0);
+    }
+    out
+}
+
+/// `(P[T* ≤ b], P[T* > b])` for τ = 1..=n, as `saturated_tail_pair` gives
+/// them one by one: saturated where `kτ/b` is outside `(x_lo, x_hi)`, the
+/// Horner sum [`LANES`] τ at a time where it applies, the tail sums elsewhere.
+fn tail_pairs(k: u32, b: f64, (x_lo, x_hi): (f64, f64), n: usize) -> Vec<(f64, f64)> {
+    if b <= 0.0 {
+        return vec![(0.0, 1.0); n];
+    }
+    let kf = f64::from(k);
+    let mut pairs = vec![(0.0, 1.0); n];
+    let mut pending: Vec<(usize, f64)> = Vec::new();
+    for (i, p) in pairs.iter_mut().enumerate() {
+        let x = kf * ((i + 1) as f64) / b;
+        if x <= x_lo {
+            *p = (1.0, 0.0);
+        } else if x >= x_hi {
+            *p = (0.0, 1.0);
+        } else {
+            pending.push((i, x));
+        }
+    }
+    let exact = |x: f64| match poisson_cdf_horner(k - 1, x) {
+        Some(below) => (below, 1.0 - below),
+        None => poisson_cdf_pair(u64::from(k) - 1, x),
+    };
+    let coeffs = (k - 1 <= HORNER_MAX_N)
+        .then(|| inverse_factorials().get(..k as usize))
+        .flatten();
+    let mut chunks = pending.chunks_exact(LANES);
+    if let Some(coeffs) = coeffs {
+        for chunk in chunks.by_ref() {
+            let mut xs = [1.0; LANES];
+            for (x, &(_, cx)) in xs.iter_mut().zip(chunk) {
+                *x = cx;
+            }
+            let below = poisson_cdf_horner_lanes(coeffs, xs);
+            for (&(i, x), b) in chunk.iter().zip(below) {
+                if let Some(p) = pairs.get_mut(i) {
+                    *p = if horner_domain(x) {
+                        (b, 1.0 - b)
+                    } else {
+                        exact(x)
+                    };
+                }
+            }
+        }
+    }
+    // What the lanes did not take: the remainder, or all of it for k > 161.
+    let rest = if coeffs.is_some() {
+        chunks.remainder()
+    } else {
+        &pending[..]
+    };
+    for &(i, x) in rest {
+        if let Some(p) = pairs.get_mut(i) {
+            *p = exact(x);
+        }
+    }
+    pairs
 }
 
 /// `F = P[a < T* ≤ b]` for every τ; zero when `b ≤ max(a, 0)`.
@@ -312,14 +407,17 @@ fn window_into(a: f64, b: f64, k: u32, out: &mut [f64]) {
     }
     let bounds = saturation_bounds_cached(k);
     let kf = f64::from(k);
-    for (i, o) in out.iter_mut().enumerate() {
-        let tau = (i + 1) as f64;
-        if b.is_finite() && kf * tau / b >= bounds.1 {
-            out[i..].fill(0.0);
-            return;
-        }
-        let (below_b, above_b) = saturated_tail_pair(k, tau, b, bounds);
-        let (below_a, above_a) = saturated_tail_pair(k, tau, a, bounds);
+    // τ from `active + 1` on have kτ/b ≥ x_hi: F is 0 there.
+    let active = if b.is_finite() {
+        (0..out.len())
+            .position(|i| kf * ((i + 1) as f64) / b >= bounds.1)
+            .unwrap_or(out.len())
+    } else {
+        out.len()
+    };
+    let at_b = tail_pairs(k, b, bounds, active);
+    let at_a = tail_pairs(k, a, bounds, active);
+    for ((o, &(below_b, above_b)), &(below_a, above_a)) in out.iter_mut().zip(&at_b).zip(&at_a) {
         // P[T* ≤ b] − P[T* ≤ a] = P[T* > a] − P[T* > b]; take the pair of
         // smaller magnitude for the better absolute accuracy.
         let v = if below_b <= 0.5 {
@@ -328,6 +426,9 @@ fn window_into(a: f64, b: f64, k: u32, out: &mut [f64]) {
             above_a - above_b
         };
         *o = v.clamp(0.0, 1.0);
+    }
+    if let Some(rest) = out.get_mut(active..) {
+        rest.fill(0.0);
     }
 }
 
@@ -1055,6 +1156,43 @@ mod tests {
             }
         }
         println!("largest quadrature difference: {worst:e}");
+    }
+
+    /// The batched pairs are the one-at-a-time pairs, bit for bit: every
+    /// branch (saturated both ways, the lanes, their remainder, k past the
+    /// Horner table, x past its domain, b ≤ 0 and b = ∞).
+    #[test]
+    fn tail_pairs_match_one_at_a_time() {
+        for k in [1u32, 2, 3, 7, 30, 31, 100, 161, 162, 400, 1000] {
+            let bounds = saturation_bounds_cached(k);
+            for b in [
+                -1.0,
+                0.0,
+                0.3,
+                1.0,
+                2.5,
+                7.0,
+                40.0,
+                99.5,
+                256.0,
+                1e4,
+                f64::INFINITY,
+            ] {
+                for n in [0usize, 1, 3, 5, 255, 256] {
+                    let got = tail_pairs(k, b, bounds, n);
+                    assert_eq!(got.len(), n);
+                    for (i, &(lo, hi)) in got.iter().enumerate() {
+                        let (want_lo, want_hi) = saturated_tail_pair(k, (i + 1) as f64, b, bounds);
+                        assert_eq!(
+                            (lo.to_bits(), hi.to_bits()),
+                            (want_lo.to_bits(), want_hi.to_bits()),
+                            "k = {k}, b = {b}, τ = {}",
+                            i + 1
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]
