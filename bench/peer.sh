@@ -2,6 +2,8 @@
 # The same decide load against fechner serve and against a FastAPI + numpy peer
 # (bench/peer/app.py, uvicorn with one worker per core), in one run, on the same
 # library (policies/fig5.json): prints requests/s and latency of both and their ratio.
+# Decide with one spec runs with both weight caches on; decide with a new horizon every
+# request, with both caches off (every request computes its weights).
 #
 # Usage: bench/peer.sh
 # Environment: THREADS (2), CONNECTIONS (64), DURATION (seconds, 10), PEER_VENV
@@ -61,17 +63,37 @@ wait_ready() {
 
 mkdir -p "$work/policies"
 cp "$repo/policies/fig5.json" "$work/policies/fig5.json"
-fport="$(free_port)"
-NO_COLOR=1 RUST_LOG=warn "$bin" serve --addr "127.0.0.1:$fport" --policies "$work/policies" >"$work/fechner.log" 2>&1 &
-pids+=($!)
-pport="$(free_port)"
-(cd "$here/peer" && PEER_LIBRARY="$repo/policies/fig5.json" PEER_LIBRARY_ID=fig5 \
-  exec "$venv/bin/uvicorn" app:app --host 127.0.0.1 --port "$pport" --workers "$workers" \
-  --log-level warning --no-access-log) >"$work/peer.log" 2>&1 &
-pids+=($!)
-wait_ready "http://127.0.0.1:$fport/readyz"
-wait_ready "http://127.0.0.1:$pport/healthz"
+# New horizons are drawn from 1..2H (H = 256 for fig5), where weights take real work.
+export HORIZON_SPAN=512
 
+# start_pair CACHE_ENTRIES: starts fechner and the peer, each with a weight cache of
+# CACHE_ENTRIES (0: off, so that every new-horizon request computes its weights), and
+# sets fport and pport.
+start_pair() {
+  local entries="$1"
+  fport="$(free_port)"
+  NO_COLOR=1 RUST_LOG=warn "$bin" serve --addr "127.0.0.1:$fport" --policies "$work/policies" \
+    --weight-cache-entries "$entries" >"$work/fechner-$entries.log" 2>&1 &
+  pids+=($!)
+  pport="$(free_port)"
+  (cd "$here/peer" && PEER_LIBRARY="$repo/policies/fig5.json" PEER_LIBRARY_ID=fig5 PEER_WEIGHT_CACHE="$entries" \
+    exec "$venv/bin/uvicorn" app:app --host 127.0.0.1 --port "$pport" --workers "$workers" \
+    --log-level warning --no-access-log) >"$work/peer-$entries.log" 2>&1 &
+  pids+=($!)
+  wait_ready "http://127.0.0.1:$fport/readyz"
+  wait_ready "http://127.0.0.1:$pport/healthz"
+}
+
+# stop_pair: stops the servers start_pair started.
+stop_pair() {
+  for pid in "${pids[@]}"; do
+    kill "$pid" 2>/dev/null || true
+    wait "$pid" 2>/dev/null || true
+  done
+  pids=()
+}
+
+start_pair 4096
 body='{"state": "0,0", "discount": {"kind": "horizon", "steps": 20}}'
 echo "fechner: $(curl -sS --json "$body" "http://127.0.0.1:$fport/v1/libraries/fig5/decide")" >&2
 echo "peer:    $(curl -sS --json "$body" "http://127.0.0.1:$pport/v1/libraries/fig5/decide")" >&2
@@ -92,10 +114,12 @@ errors() {
 }
 
 load_before="$(cut -d' ' -f1-3 /proc/loadavg)"
-for script in decide.lua decide-new-horizon.lua; do
-  run fechner "$fport" "$script"
-  run peer "$pport" "$script"
-done
+run fechner "$fport" decide.lua
+run peer "$pport" decide.lua
+stop_pair
+start_pair 0
+run fechner "$fport" decide-new-horizon.lua
+run peer "$pport" decide-new-horizon.lua
 
 echo
 echo "decide on fig5, loopback, wrk ${THREADS} threads, ${CONNECTIONS} connections, ${DURATION} s; peer: uvicorn, ${workers} workers; $(nproc) cores; load average before: ${load_before}, after: $(cut -d' ' -f1-3 /proc/loadavg)"

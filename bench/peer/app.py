@@ -6,7 +6,9 @@ served as PEER_LIBRARY_ID), and answers {"state", "discount": horizon spec,
 "k"?} with the policy of largest V = sum_tau g(tau) F_k(tau), F_k(tau) =
 P[Poisson(k tau / T) <= k - 1] = Q(k, k tau / T) (scipy.special.gammaincc),
 among those that act in the state. Only horizon specs are implemented: that is
-what the load test sends. Weights are cached per (T, k) like fechner's cache.
+what the load test sends. Weights are cached per (T, k) like fechner's cache,
+in up to PEER_WEIGHT_CACHE entries (default 4096; 0 turns the cache off, as
+bench/peer.sh does for its new-horizon run).
 """
 
 import json
@@ -45,7 +47,7 @@ def most_probable(a):
 ACTION_AT = [[most_probable(a) for a in p["actions"]] for p in DOC["policies"]]
 
 
-@lru_cache(maxsize=4096)
+@lru_cache(maxsize=int(os.environ.get("PEER_WEIGHT_CACHE", "4096")))
 def horizon_weights(steps: float, k: int) -> np.ndarray:
     if steps <= 0:
         return np.zeros(H)
