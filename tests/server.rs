@@ -429,12 +429,8 @@ async fn decide_invalid_is_422() {
 async fn decide_bad_body_is_400_or_415() {
     let app = spawn_app().await;
     let path = "/v1/libraries/demo/decide";
-    app.post_raw(path, "{\"state\": ", Some("application/json"))
-        .await
-        .problem(400);
-    app.post_raw(path, "", Some("application/json"))
-        .await
-        .problem(400);
+    app.post_text(path, "{\"state\": ").await.problem(400);
+    app.post_text(path, "").await.problem(400);
     let p = app
         .post_raw(path, "{}", Some("text/plain"))
         .await
@@ -1129,11 +1125,7 @@ async fn batch_items_too_deep_or_not_objects_fail_alone() {
         r#"{{"requests": [["0,0", {{"kind": "horizon", "steps": 6}}], {{"state": "0,0", "discount": {{"kind": "horizon", "steps": 6}}, "id": {deep_id}}}, {{"state": "0,0", "discount": {{"kind": "horizon", "steps": 6}}, "id": 3}}]}}"#
     );
     let r = app
-        .post_raw(
-            "/v1/libraries/demo/decide/batch",
-            body.into_bytes(),
-            Some("application/json"),
-        )
+        .post_text("/v1/libraries/demo/decide/batch", &body)
         .await;
     assert_eq!(r.status, 200, "{}", r.text);
     let results = r.json()["results"].as_array().cloned().unwrap_or_default();
@@ -1180,11 +1172,7 @@ async fn batch_items_answer_as_decide_does() {
     ];
     let body = format!(r#"{{"requests": [{}]}}"#, items.join(", "));
     let r = app
-        .post_raw(
-            "/v1/libraries/demo/decide/batch",
-            body.into_bytes(),
-            Some("application/json"),
-        )
+        .post_text("/v1/libraries/demo/decide/batch", &body)
         .await;
     assert_eq!(r.status, 200, "{}", r.text);
     #[derive(serde::Deserialize)]
@@ -1194,13 +1182,7 @@ async fn batch_items_answer_as_decide_does() {
     let results: Results = serde_json::from_str(&r.text).expect("a batch answer");
     assert_eq!(results.results.len(), items.len());
     for (item, answer) in items.iter().zip(&results.results) {
-        let alone = app
-            .post_raw(
-                "/v1/libraries/demo/decide",
-                item.as_bytes().to_vec(),
-                Some("application/json"),
-            )
-            .await;
+        let alone = app.post_text("/v1/libraries/demo/decide", item).await;
         if alone.status == 200 {
             assert_eq!(answer.get(), alone.text, "{item}");
         } else {
@@ -1224,13 +1206,7 @@ async fn ids_are_echoed_as_sent() {
     let item = format!(
         r#"{{"state": "0,0", "discount": {{"kind": "horizon", "steps": 6}}, "id": {sent}}}"#
     );
-    let alone = app
-        .post_raw(
-            "/v1/libraries/demo/decide",
-            item.clone().into_bytes(),
-            Some("application/json"),
-        )
-        .await;
+    let alone = app.post_text("/v1/libraries/demo/decide", &item).await;
     assert_eq!(alone.status, 200, "{}", alone.text);
     assert!(
         alone.text.ends_with(&format!("{echoed}}}")),
@@ -1239,11 +1215,7 @@ async fn ids_are_echoed_as_sent() {
     );
     let lone = r#"{"state": "0,0", "discount": {"kind": "horizon", "steps": 6}, "id": "x\ud800"}"#;
     let refused = app
-        .post_raw(
-            "/v1/libraries/demo/decide",
-            lone.as_bytes().to_vec(),
-            Some("application/json"),
-        )
+        .post_text("/v1/libraries/demo/decide", lone)
         .await
         .problem(422);
     assert!(
@@ -1254,11 +1226,7 @@ async fn ids_are_echoed_as_sent() {
     );
     let batch = format!(r#"{{"requests": [{item}, {lone}]}}"#);
     let r = app
-        .post_raw(
-            "/v1/libraries/demo/decide/batch",
-            batch.into_bytes(),
-            Some("application/json"),
-        )
+        .post_text("/v1/libraries/demo/decide/batch", &batch)
         .await;
     assert_eq!(r.status, 200, "{}", r.text);
     assert!(r.text.contains(echoed), "{}", r.text);

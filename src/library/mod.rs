@@ -4,12 +4,13 @@
 
 mod file;
 mod flat;
+pub mod jsontext;
 mod safetensors;
 mod view;
 
 pub use flat::{Flat3, Nested};
 pub use safetensors::F32_PRECISION;
-pub use view::{compact_json, DecisionView, KJson};
+pub use view::{DecisionView, KJson};
 
 use crate::maths::discount::{Discount, Order, MAX_K};
 use crate::maths::inversion::{Inverter, DEFAULT_FIT};

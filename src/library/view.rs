@@ -8,6 +8,7 @@
 //! leaves only numbers and names to serde_json's formatting. A test holds
 //! the second to the first.
 
+use super::jsontext::compact_json;
 use super::{Decision, Library};
 use crate::maths::discount::Order;
 use crate::maths::policy::Action;
@@ -115,34 +116,6 @@ impl DecisionView<'_> {
         }
         out.push(b'}');
     }
-}
-
-/// `text`, valid JSON, without the whitespace between its tokens (borrowed
-/// when it has none).
-pub fn compact_json(text: &str) -> Cow<'_, str> {
-    let is_space = |b: u8| matches!(b, b' ' | b'\t' | b'\n' | b'\r');
-    let (mut in_string, mut escaped) = (false, false);
-    let mut out: Option<String> = None;
-    for (i, c) in text.char_indices() {
-        let b = u8::try_from(c).unwrap_or(0x80);
-        if in_string {
-            match b {
-                _ if escaped => escaped = false,
-                b'\\' => escaped = true,
-                b'"' => in_string = false,
-                _ => {}
-            }
-        } else if is_space(b) {
-            out.get_or_insert_with(|| text[..i].to_string());
-            continue;
-        } else if b == b'"' {
-            in_string = true;
-        }
-        if let Some(o) = out.as_mut() {
-            o.push(c);
-        }
-    }
-    out.map_or(Cow::Borrowed(text), Cow::Owned)
 }
 
 /// Appends `v` as serde_json writes it. Writing into a `Vec` cannot fail,

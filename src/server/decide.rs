@@ -6,7 +6,8 @@ use super::error::{ApiError, Problem};
 use super::extract::{parse_json, JsonBody, JsonBytes, PathParam};
 use super::libraries::library;
 use super::state::{AppState, LoadedLibrary};
-use crate::library::{compact_json, Decision, DecisionView, Library};
+use crate::library::jsontext::{compact_json, nesting_depth};
+use crate::library::{Decision, DecisionView, Library};
 use crate::maths::discount::{Discount, Order};
 use axum::body::Body;
 use axum::extract::State;
@@ -226,33 +227,6 @@ pub async fn batch(
 /// three more levels, and must stay readable by a JSON parser with the usual
 /// limit of 128 (the limit a whole batch body had when it was parsed as one).
 const MAX_ITEM_DEPTH: usize = 120;
-
-/// How deeply arrays and objects nest in `text`, valid JSON (strings skipped).
-fn nesting_depth(text: &str) -> usize {
-    let (mut depth, mut deepest) = (0usize, 0usize);
-    let (mut in_string, mut escaped) = (false, false);
-    for b in text.bytes() {
-        if in_string {
-            match b {
-                _ if escaped => escaped = false,
-                b'\\' => escaped = true,
-                b'"' => in_string = false,
-                _ => {}
-            }
-            continue;
-        }
-        match b {
-            b'"' => in_string = true,
-            b'[' | b'{' => {
-                depth += 1;
-                deepest = deepest.max(depth);
-            }
-            b']' | b'}' => depth = depth.saturating_sub(1),
-            _ => {}
-        }
-    }
-    deepest
-}
 
 /// Checks an `id` before it is echoed: its text must read back in any JSON
 /// parser, and raw text lets through escapes that don't decode (a lone

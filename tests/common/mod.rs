@@ -187,6 +187,12 @@ impl TestApp {
         read(resp).await
     }
 
+    /// `POST path` with JSON text sent exactly as written.
+    pub async fn post_text(&self, path: &str, body: &str) -> Reply {
+        self.post_raw(path, body.as_bytes().to_vec(), Some("application/json"))
+            .await
+    }
+
     /// `POST path` with a raw body and content type.
     pub async fn post_raw(
         &self,
