@@ -334,3 +334,26 @@ async fn unread_bodies_close_the_connection() {
     r.problem(422);
     assert_eq!(r.header("connection"), None);
 }
+
+/// A batch whose first item is large (a 10 MB id) and whose other 9 999 are
+/// small is answered like any other: the answer's buffer is not sized as
+/// 10 000 copies of the first item (which once aborted the process).
+#[tokio::test]
+async fn a_large_first_batch_item_is_answered() {
+    let app = spawn_app().await;
+    let big_id = "x".repeat(10_000_000);
+    let mut body = format!(
+        r#"{{"requests": [{{"state": "0,0", "discount": {{"kind": "horizon", "steps": 6}}, "id": "{big_id}"}}"#
+    );
+    for _ in 0..9_999 {
+        body.push_str(r#", {"state": 0, "discount": {"kind": "horizon", "steps": 6}}"#);
+    }
+    body.push_str("]}");
+    let r = app
+        .post_text("/v1/libraries/demo/decide/batch", &body)
+        .await;
+    assert_eq!(r.status, 200, "{}", &r.text[..r.text.len().min(300)]);
+    let results = r.json()["results"].as_array().map_or(0, Vec::len);
+    assert_eq!(results, 10_000);
+    assert_eq!(app.get("/healthz").await.status, 200);
+}

@@ -388,6 +388,10 @@ fn batch_item<'a>(
     }
 }
 
+/// Most bytes a batch's answer reserves before it is written (it grows past
+/// that as needed).
+const MAX_BATCH_RESERVE: usize = 32 << 20;
+
 /// Parses and answers a whole batch body.
 fn run_batch(
     state: &AppState,
@@ -421,8 +425,11 @@ fn run_batch(
         }
         batch_item(state, loaded, i, raw.get(), &mut scratch, &mut out);
         if i == 0 {
-            // Room for the rest at the first item's size, plus a margin.
-            out.reserve((out.len() + out.len() / 8) * (n - 1));
+            // Room for the rest at the first item's size, plus a margin, but
+            // never more than MAX_BATCH_RESERVE up front: a first item with
+            // a large id must not ask for 10 000 copies of itself.
+            let estimate = (out.len() + out.len() / 8).saturating_mul(n - 1);
+            out.reserve(estimate.min(MAX_BATCH_RESERVE));
         }
     }
     out.extend_from_slice(b"]}");
