@@ -290,24 +290,20 @@ fn decide_batch_item<'a>(
     let lib = &loaded.lib;
     let s = resolve_raw_state(lib, req.state)?;
     let (discount, k) = (req.discount.get(), req.k.map(RawValue::get));
-    let fresh = match &scratch.last {
-        Some(l) => l.discount != discount || l.k != k,
-        None => true,
-    };
-    if fresh {
-        let parsed = Discount::from_json(&reparse(req.discount, "discount")?, "discount")?;
-        let k_value = req.k.map(|k| reparse(k, "k")).transpose()?;
-        let order = prepare_k(lib, k_value.as_ref())?;
-        let weights = cached_weights(state, loaded, order, parsed)?;
-        scratch.last = Some(LastSpec {
-            discount,
-            k,
-            order,
-            weights,
-        });
-    }
-    let Some(last) = &scratch.last else {
-        return Err(ApiError::Internal("a batch lost its weights".into()));
+    let last = match &mut scratch.last {
+        Some(l) if l.discount == discount && l.k == k => l,
+        slot => {
+            let parsed = Discount::from_json(&reparse(req.discount, "discount")?, "discount")?;
+            let k_value = req.k.map(|k| reparse(k, "k")).transpose()?;
+            let order = prepare_k(lib, k_value.as_ref())?;
+            let weights = cached_weights(state, loaded, order, parsed)?;
+            slot.insert(LastSpec {
+                discount,
+                k,
+                order,
+                weights,
+            })
+        }
     };
     let subset = prepare_subset(lib, req.policies.as_deref())?;
     lib.decide_into(
