@@ -214,10 +214,52 @@ fn decision_values_are_weighted_sums() {
     }
 }
 
-/// `DecisionView::write_json`, the service's hot path, writes exactly the
-/// bytes of the view's `Serialize` (serde_json's generic path, the oracle):
-/// every state, deterministic, stochastic and absent actions, subsets,
-/// names that need escaping, non-finite values and echoed ids.
+/// The decision of contract §7 built as a `json!` value in the contract's
+/// key order and written by serde_json's generic path, with the echoed id
+/// (given already compacted) appended as raw text: the oracle of
+/// `DecisionView::write_json`.
+fn decision_oracle(lib: &Library, d: &fechner::library::Decision, id: Option<&str>) -> String {
+    use fechner::maths::policy::Action;
+    let action = |p: usize| match &lib.policies[p].actions[d.state] {
+        Action::None => Value::Null,
+        a => json!(lib.actions[a.most_probable().unwrap()]),
+    };
+    let values: Vec<Value> = d
+        .values
+        .iter()
+        .map(|&(p, v)| {
+            let mut entry =
+                json!({"policy": lib.policies[p].name, "value": v, "action": action(p)});
+            if let Action::Stochastic(dist) = &lib.policies[p].actions[d.state] {
+                let probs: serde_json::Map<String, Value> = dist
+                    .iter()
+                    .map(|&(a, q)| (lib.actions[a].clone(), json!(q)))
+                    .collect();
+                entry["action_probs"] = Value::Object(probs);
+            }
+            entry
+        })
+        .collect();
+    let chosen = d.chosen;
+    let doc = json!({
+        "state": lib.states[d.state],
+        "policy": chosen.map(|p| lib.policies[p].name.clone()),
+        "action": chosen.map_or(Value::Null, action),
+        "value": chosen.and_then(|p| d.values.iter().find(|(q, _)| *q == p)).map(|&(_, v)| v),
+        "k": d.k.to_json(),
+        "values": values,
+    });
+    let text = serde_json::to_string(&doc).unwrap();
+    match id {
+        None => text,
+        Some(id) => format!("{},\"id\":{id}}}", &text[..text.len() - 1]),
+    }
+}
+
+/// `DecisionView::write_json`, the service's writer, gives exactly the
+/// bytes of [`decision_oracle`]: every state, deterministic, stochastic and
+/// absent actions, subsets, names that need escaping, non-finite values and
+/// echoed ids.
 #[test]
 fn decision_writer_matches_serde() {
     use fechner::library::{Decision, DecisionView};
@@ -230,15 +272,22 @@ fn decision_writer_matches_serde() {
     doc["policies"][0]["actions"][0] = json!({"1": 0.25, "3": 0.75});
     doc["policies"][0]["actions"][1] = json!({"0": 0.5, "2": 0.5});
     let lib = Library::from_json_slice(doc.to_string().as_bytes(), "w.json").unwrap();
-    let ids: Vec<Option<Box<RawValue>>> = [
+    // (as sent, as echoed)
+    let ids: Vec<Option<(Box<RawValue>, &str)>> = [
         None,
-        Some("7"),
-        Some("\"x\\u00e9\\n\""),
-        Some("{ \"a\" : [1, 2.5e3 , null, \"b c\"] }"),
-        Some("123456789012345678901234567890"),
+        Some(("7", "7")),
+        Some(("\"x\\u00e9\\n\"", "\"x\\u00e9\\n\"")),
+        Some((
+            "{ \"a\" : [1, 2.5e3 , null, \"b c\"] }",
+            "{\"a\":[1,2.5e3,null,\"b c\"]}",
+        )),
+        Some((
+            "123456789012345678901234567890",
+            "123456789012345678901234567890",
+        )),
     ]
     .into_iter()
-    .map(|t| t.map(|t| RawValue::from_string(t.to_string()).unwrap()))
+    .map(|t| t.map(|(sent, echoed)| (RawValue::from_string(sent.to_string()).unwrap(), echoed)))
     .collect();
     let specs = [
         (
@@ -258,15 +307,12 @@ fn decision_writer_matches_serde() {
         ),
     ];
     let subsets: [Option<&[usize]>; 3] = [None, Some(&[1]), Some(&[0, 1])];
-    let check = |d: &Decision, id: Option<&RawValue>| {
-        let view = DecisionView::new(&lib, d, id);
+    let check = |d: &Decision, id: Option<&(Box<RawValue>, &str)>| {
+        let view = DecisionView::new(&lib, d, id.map(|(raw, _)| &**raw));
         let mut fast = Vec::new();
         view.write_json(&mut fast);
-        let oracle = serde_json::to_vec(&view).unwrap();
-        assert_eq!(
-            String::from_utf8_lossy(&fast),
-            String::from_utf8_lossy(&oracle)
-        );
+        let oracle = decision_oracle(&lib, d, id.map(|&(_, echoed)| echoed));
+        assert_eq!(String::from_utf8_lossy(&fast), oracle);
         serde_json::from_slice::<Value>(&fast).expect("valid JSON");
     };
     let mut checked = 0;
@@ -275,7 +321,7 @@ fn decision_writer_matches_serde() {
         for s in 0..lib.n_states() {
             for subset in subsets {
                 for id in &ids {
-                    check(&lib.decide(s, *k, &w, subset), id.as_deref());
+                    check(&lib.decide(s, *k, &w, subset), id.as_ref());
                     checked += 1;
                 }
             }

@@ -10,7 +10,7 @@ mod view;
 
 pub use flat::{Flat3, Nested};
 pub use safetensors::F32_PRECISION;
-pub use view::{DecisionView, KJson};
+pub use view::{write_str, write_u64, DecisionView, KJson};
 
 use crate::maths::discount::{Discount, Order, MAX_K};
 use crate::maths::inversion::{Inverter, DEFAULT_FIT};
@@ -679,7 +679,9 @@ impl Library {
 
     /// The decision as the JSON object of contract §7.
     pub fn decision_json(&self, d: &Decision) -> Value {
-        serde_json::to_value(DecisionView::new(self, d, None)).unwrap_or(Value::Null)
+        let mut bytes = Vec::with_capacity(256);
+        DecisionView::new(self, d, None).write_json(&mut bytes);
+        serde_json::from_slice(&bytes).unwrap_or(Value::Null)
     }
 
     /// Post-k timeline `g̃_k(τ*)` of `policy` at `state`, at each `tau_star`:

@@ -192,7 +192,7 @@ pub async fn decide(
 }
 
 /// A JSON body already written.
-fn json_response(body: Vec<u8>) -> Response {
+pub fn json_response(body: Vec<u8>) -> Response {
     let mut resp = Body::from(body).into_response();
     resp.headers_mut().insert(
         header::CONTENT_TYPE,

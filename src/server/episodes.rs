@@ -1,20 +1,19 @@
 //! Episodes (contract §7, paper Alg. 1): a spec fixed at the start and
 //! shifted by one step per call, on the library the episode started on.
 
-use super::decide::{decide_prepared, prepare_k, resolve_state};
+use super::decide::{decide_prepared, json_response, prepare_k, resolve_state};
 use super::error::ApiError;
 use super::extract::{JsonBody, PathParam};
 use super::libraries::library;
 use super::rng::random_id;
 use super::state::{AppState, LoadedLibrary};
-use crate::library::DecisionView;
+use crate::library::{write_str, write_u64, DecisionView};
 use crate::maths::discount::{Discount, Order};
 use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
-use axum::Json;
 use dashmap::DashMap;
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use serde_json::Value;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -132,11 +131,17 @@ pub struct StepRequest {
     state: Value,
 }
 
-#[derive(Serialize)]
-struct EpisodeBody<'a> {
-    episode: &'a str,
-    t: u64,
-    decision: DecisionView<'a>,
+/// `{"episode", "t", "decision"}`, written as decide writes its decision.
+fn episode_body(episode: &str, t: u64, decision: &DecisionView<'_>) -> Vec<u8> {
+    let mut out = Vec::with_capacity(512);
+    out.extend_from_slice(b"{\"episode\":");
+    write_str(&mut out, episode);
+    out.extend_from_slice(b",\"t\":");
+    write_u64(&mut out, t);
+    out.extend_from_slice(b",\"decision\":");
+    decision.write_json(&mut out);
+    out.push(b'}');
+    out
 }
 
 /// `POST /v1/libraries/{id}/episodes` → 201.
@@ -166,12 +171,8 @@ pub async fn start(
             last_used: Instant::now(),
         },
     );
-    let body = EpisodeBody {
-        episode: &episode,
-        t: 0,
-        decision: DecisionView::new(lib, &decision, None),
-    };
-    Ok((StatusCode::CREATED, Json(body)).into_response())
+    let body = episode_body(&episode, 0, &DecisionView::new(lib, &decision, None));
+    Ok((StatusCode::CREATED, json_response(body)).into_response())
 }
 
 /// `POST /v1/episodes/{id}/step`.
@@ -190,12 +191,8 @@ pub async fn step(
         .advance(&id)
         .ok_or_else(|| ApiError::UnknownEpisode(id.clone()))?;
     let decision = decide_prepared(&state, &loaded, s, k, discount, None)?;
-    let body = EpisodeBody {
-        episode: &id,
-        t,
-        decision: DecisionView::new(&loaded.lib, &decision, None),
-    };
-    Ok(Json(body).into_response())
+    let body = episode_body(&id, t, &DecisionView::new(&loaded.lib, &decision, None));
+    Ok(json_response(body))
 }
 
 /// `DELETE /v1/episodes/{id}` → 204.
