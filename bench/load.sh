@@ -41,23 +41,14 @@ fi
 command -v curl >/dev/null 2>&1 || { echo "curl is needed" >&2; exit 2; }
 command -v python3 >/dev/null 2>&1 || { echo "python3 is needed (to read JSON answers)" >&2; exit 2; }
 
-if [[ -z "${SKIP_BUILD:-}" ]]; then
-  echo "building the release binary" >&2
-  (cd "$repo" && cargo build --release --quiet)
-fi
-target_dir="${CARGO_TARGET_DIR:-$repo/target}"
-[[ "$target_dir" = /* ]] || target_dir="$repo/$target_dir"
-bin="$target_dir/release/fechner"
+# shellcheck source=bench/common.sh
+source "$here/common.sh"
+release_binary
 
 work="$(mktemp -d)"
 server_pids=()
 cleanup() {
-  for pid in "${server_pids[@]}"; do
-    if kill -0 "$pid" 2>/dev/null; then
-      kill "$pid" 2>/dev/null || true
-      wait "$pid" 2>/dev/null || true
-    fi
-  done
+  stop_pids "${server_pids[@]}"
   rm -rf "$work"
 }
 trap cleanup EXIT
@@ -81,10 +72,7 @@ start_server() {
     sleep 0.1
   done
   [[ -n "$addr" ]] || { echo "the server printed no address within 30 s:" >&2; cat "$log" >&2; exit 1; }
-  for _ in $(seq 1 300); do
-    [[ "$(curl -s -o /dev/null -w '%{http_code}' "http://$addr/readyz")" == 200 ]] && break
-    sleep 0.1
-  done
+  wait_ready "http://$addr/readyz"
   printf -v "base_$name" '%s' "http://$addr"
 }
 
@@ -161,8 +149,7 @@ start_server nocache --weight-cache-entries 0
 run decide-new-horizon "$CONNECTIONS" --script "$here/decide-new-horizon.lua" "$base_nocache"
 nocache_misses="$(curl -sS --fail-with-body "$base_nocache/metrics" | awk '$1 == "fechner_weight_cache_misses_total" { print $2 }')"
 nocache_requests="$(awk '/requests in/ { print $1; exit }' "$work/decide-new-horizon.txt")"
-kill "${server_pids[1]}" 2>/dev/null || true
-wait "${server_pids[1]}" 2>/dev/null || true
+stop_pids "${server_pids[1]}"
 run episode-step "$CONNECTIONS" --script "$here/episode-step.lua" "$base"
 run batch "$BATCH_CONNECTIONS" --script "$here/decide-batch.lua" "$base"
 

@@ -29,21 +29,14 @@ if [[ ! -x "$venv/bin/uvicorn" ]]; then
   "$venv/bin/pip" install --quiet --disable-pip-version-check fastapi uvicorn numpy scipy
 fi
 
-if [[ -z "${SKIP_BUILD:-}" ]]; then
-  echo "building the release binary" >&2
-  (cd "$repo" && cargo build --release --quiet)
-fi
-target_dir="${CARGO_TARGET_DIR:-$repo/target}"
-[[ "$target_dir" = /* ]] || target_dir="$repo/$target_dir"
-bin="$target_dir/release/fechner"
+# shellcheck source=bench/common.sh
+source "$here/common.sh"
+release_binary
 
 work="$(mktemp -d)"
 pids=()
 cleanup() {
-  for pid in "${pids[@]}"; do
-    kill "$pid" 2>/dev/null || true
-    wait "$pid" 2>/dev/null || true
-  done
+  stop_pids "${pids[@]}"
   rm -rf "$work"
 }
 trap cleanup EXIT
@@ -51,15 +44,6 @@ trap 'exit 130' INT TERM
 
 free_port() { python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
 
-wait_ready() {
-  local url="$1"
-  for _ in $(seq 1 600); do
-    [[ "$(curl -s -o /dev/null -w '%{http_code}' "$url")" == 200 ]] && return 0
-    sleep 0.1
-  done
-  echo "$url did not answer 200 within 60 s" >&2
-  return 1
-}
 
 mkdir -p "$work/policies"
 cp "$repo/policies/fig5.json" "$work/policies/fig5.json"
@@ -86,10 +70,7 @@ start_pair() {
 
 # stop_pair: stops the servers start_pair started.
 stop_pair() {
-  for pid in "${pids[@]}"; do
-    kill "$pid" 2>/dev/null || true
-    wait "$pid" 2>/dev/null || true
-  done
+  stop_pids "${pids[@]}"
   pids=()
 }
 

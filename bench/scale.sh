@@ -8,7 +8,7 @@
 # Usage: bench/scale.sh
 # Environment: SIZE (317), HORIZON (256), DURATION (seconds per wrk run, 10), KEEP (a
 #              directory to keep the library in and reuse it; default: a temporary one),
-#              CARGO_TARGET_DIR.
+#              CARGO_TARGET_DIR, SKIP_BUILD (unset).
 set -euo pipefail
 
 SIZE="${SIZE:-317}"
@@ -20,11 +20,9 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/.." && pwd)"
 command -v python3 >/dev/null 2>&1 || { echo "python3 is needed" >&2; exit 2; }
 
-echo "building the release binary" >&2
-(cd "$repo" && cargo build --release --quiet)
-target_dir="${CARGO_TARGET_DIR:-$repo/target}"
-[[ "$target_dir" = /* ]] || target_dir="$repo/$target_dir"
-bin="$target_dir/release/fechner"
+# shellcheck source=bench/common.sh
+source "$here/common.sh"
+release_binary
 
 if [[ -n "${KEEP:-}" ]]; then
   work="$KEEP"
@@ -34,10 +32,7 @@ else
 fi
 server_pid=""
 cleanup() {
-  if [[ -n "$server_pid" ]] && kill -0 "$server_pid" 2>/dev/null; then
-    kill "$server_pid" 2>/dev/null || true
-    wait "$server_pid" 2>/dev/null || true
-  fi
+  [[ -z "$server_pid" ]] || stop_pids "$server_pid"
   [[ -n "${KEEP:-}" ]] || rm -rf "$work"
 }
 trap cleanup EXIT
