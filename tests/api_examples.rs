@@ -1534,14 +1534,7 @@ async fn episodes(api: &Api, summary: &Value) {
         .invalid_by_schema()
         .expect(422)
         .await;
-    api.call(Method::POST, step, &[id.as_str()])
-        .raw(Some("text/plain"), r#"{"state": "0,0"}"#)
-        .expect(415)
-        .await;
-    api.call(Method::POST, step, &[id.as_str()])
-        .raw(Some("application/json"), "{")
-        .expect(400)
-        .await;
+    refuses_wrong_bodies(api, step, &[id.as_str()], r#"{"state": "0,0"}"#, "{").await;
     api.get(end, &[id.as_str()]).expect(405).await;
     let gone = api
         .call(Method::DELETE, end, &[id.as_str()])
@@ -1595,15 +1588,27 @@ async fn episodes(api: &Api, summary: &Value) {
     )
     .expect(422)
     .await;
-    api.call(Method::POST, create, &[LIB])
-        .raw(Some("text/plain"), "{}")
+    refuses_wrong_bodies(api, create, &[LIB], "{}", "[").await;
+    api.get(create, &[LIB]).expect(405).await;
+}
+
+/// POST `template` refuses `body` sent as text/plain (415) and the malformed
+/// JSON `malformed` (400).
+async fn refuses_wrong_bodies(
+    api: &Api,
+    template: &'static str,
+    params: &[&str],
+    body: &'static str,
+    malformed: &'static str,
+) {
+    api.call(Method::POST, template, params)
+        .raw(Some("text/plain"), body)
         .expect(415)
         .await;
-    api.call(Method::POST, create, &[LIB])
-        .raw(Some("application/json"), "[")
+    api.call(Method::POST, template, params)
+        .raw(Some("application/json"), malformed)
         .expect(400)
         .await;
-    api.get(create, &[LIB]).expect(405).await;
 }
 
 async fn rollout(api: &Api, summary: &Value) {
@@ -1695,14 +1700,7 @@ async fn rollout(api: &Api, summary: &Value) {
     )
     .expect(404)
     .await;
-    api.call(Method::POST, path, &[LIB])
-        .raw(Some("text/plain"), "{}")
-        .expect(415)
-        .await;
-    api.call(Method::POST, path, &[LIB])
-        .raw(Some("application/json"), "{]")
-        .expect(400)
-        .await;
+    refuses_wrong_bodies(api, path, &[LIB], "{}", "{]").await;
     api.get(path, &[LIB]).expect(405).await;
 }
 
