@@ -4,10 +4,8 @@
 //! A request is held in flight deterministically by a slow client: the head
 //! and part of the body are sent, the rest only when the test says so.
 
-mod common;
-
-use common::raw;
-use common::{spawn_app, spawn_app_with};
+use crate::support::raw;
+use crate::support::{spawn_app, spawn_app_with};
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
 use tokio::net::TcpStream;
@@ -116,7 +114,7 @@ impl Held {
 
 /// Polls `decide` until it is refused as overloaded (the held request has
 /// reached its handler); returns that refusal.
-async fn until_overloaded(app: &common::TestApp) -> Option<common::Reply> {
+async fn until_overloaded(app: &crate::support::TestApp) -> Option<crate::support::Reply> {
     let body: Value = serde_json::from_slice(&decide_body()).expect("JSON");
     for _ in 0..50 {
         let r = app.decide("demo", body.clone()).await;
@@ -133,7 +131,7 @@ async fn until_overloaded(app: &common::TestApp) -> Option<common::Reply> {
 /// refusal a second request then gets. A probe that reaches the permit before
 /// the held request does makes that one lose the race (it is refused at
 /// once), so the hold is retried until it is the one in flight.
-async fn hold_the_only_permit(app: &common::TestApp) -> (Held, common::Reply) {
+async fn hold_the_only_permit(app: &crate::support::TestApp) -> (Held, crate::support::Reply) {
     for _ in 0..20 {
         let held = hold(&app.base, DECIDE, &decide_body()).await;
         tokio::time::sleep(Duration::from_millis(20)).await;

@@ -1,9 +1,7 @@
 //! Operating the service: reloads under load, SIGHUP, request logs and
 //! metrics, through a real socket and through the real binary.
 
-mod common;
-
-use common::{data_file, spawn_app, ADMIN_TOKEN};
+use crate::support::{data_file, spawn_app, ADMIN_TOKEN};
 use serde_json::{json, Value};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};

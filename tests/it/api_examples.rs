@@ -3,13 +3,9 @@
 //! schemas the document declares for that path, method, status and content type; the curl
 //! scripts of `api/examples/` all run; and `GET /openapi.json` is the YAML document.
 
-#[path = "common/binary.rs"]
-mod binary;
-mod common_schema;
+use crate::support::binary::Server;
 
-use binary::Server;
-
-use common_schema::{json_eq, Validator};
+use crate::support::schema::{json_eq, Validator};
 use reqwest::Method;
 use serde_json::{json, Value};
 use std::collections::BTreeSet;

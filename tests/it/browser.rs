@@ -8,10 +8,7 @@
 //! Needs Debian's `chromium` package (`/usr/bin/chromium`, or the path in `CHROMIUM`).
 //! Without it the test prints why and passes, except under CI (`CI` set), where it fails.
 
-#[path = "common/binary.rs"]
-mod binary;
-
-use binary::Server;
+use crate::support::binary::Server;
 use serde_json::{json, Value};
 use std::io::Read;
 use std::path::PathBuf;

@@ -4,11 +4,9 @@
 //! 5xx, every refusal is a problem document with a detail, and afterwards
 //! the server answers a fixed set of good requests byte for byte as before.
 
-mod common;
-
-use common::mutate::{mutate_bytes, mutate_value, nested, Rng, EDGE_NUMBERS};
-use common::raw;
-use common::{spawn_app, TestApp, ADMIN_TOKEN};
+use crate::support::mutate::{mutate_bytes, mutate_value, nested, Rng, EDGE_NUMBERS};
+use crate::support::raw;
+use crate::support::{spawn_app, TestApp, ADMIN_TOKEN};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::sync::Arc;

@@ -1,8 +1,6 @@
 //! The HTTP service against contract §7: every endpoint, every error status.
 
-mod common;
-
-use common::{spawn_app, spawn_app_with, spawn_state, Reply, TestApp, ADMIN_TOKEN};
+use crate::support::{spawn_app, spawn_app_with, spawn_state, Reply, TestApp, ADMIN_TOKEN};
 use fechner::server::{app, AppState, Config};
 use serde_json::{json, Value};
 use std::time::Duration;
@@ -70,7 +68,7 @@ async fn readyz_follows_loading() {
     let app = spawn_state(state.clone(), dir).await;
     app.get("/readyz").await.problem(503);
     app.get("/v1/libraries").await.problem(503);
-    state.install(vec![("demo".into(), common::demo_library())]);
+    state.install(vec![("demo".into(), crate::support::demo_library())]);
     let r = app.get("/readyz").await;
     assert_eq!(r.status, 200, "{}", r.text);
 }
@@ -272,7 +270,7 @@ async fn decide_demo_horizons() {
 async fn decide_matches_demo_vectors() {
     let app = spawn_app().await;
     let vectors: Value = serde_json::from_slice(
-        &std::fs::read(common::data_file("demo-gridworld.json")).expect("vectors"),
+        &std::fs::read(crate::support::data_file("demo-gridworld.json")).expect("vectors"),
     )
     .expect("json");
     let case = &vectors["cases"][0];
@@ -902,7 +900,7 @@ async fn reload_swaps_or_keeps() {
     let app = spawn_app().await;
     let (episode, _) = start_episode(&app, "0,0", json!({"kind": "horizon", "steps": 6})).await;
     std::fs::copy(
-        common::data_file("server-demo.json"),
+        crate::support::data_file("server-demo.json"),
         app.dir.path().join("fresh.json"),
     )
     .expect("copy");
@@ -988,7 +986,7 @@ fn serve_refuses_bad_directories() {
 
     let twice = tempfile::tempdir().expect("tempdir");
     std::fs::copy(
-        common::data_file("server-demo.json"),
+        crate::support::data_file("server-demo.json"),
         twice.path().join("demo.json"),
     )
     .expect("copy");
@@ -1097,7 +1095,7 @@ async fn fig5_rollout_totals(app: &TestApp, k: Value) -> Vec<(u32, f64)> {
 #[tokio::test]
 async fn fig5_rollouts_reach_the_best_reward() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let config = common::test_config(&dir);
+    let config = crate::support::test_config(&dir);
     let state = AppState::new(
         vec![("fig5".to_string(), fechner::library::Library::reference())],
         config,

@@ -3,11 +3,7 @@
 //! accepting, let a request in flight finish, and exit 0; a request still in
 //! flight after `--shutdown-grace` does not hold the exit up.
 
-#![cfg(unix)]
-
-mod common;
-
-use common::raw;
+use crate::support::raw;
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -34,7 +30,7 @@ fn serve(dir: &Path, extra: &[&str]) -> Command {
 fn demo_dir() -> tempfile::TempDir {
     let dir = tempfile::tempdir().expect("tempdir");
     std::fs::copy(
-        common::data_file("server-demo.json"),
+        crate::support::data_file("server-demo.json"),
         dir.path().join("demo.json"),
     )
     .expect("copy");
@@ -68,7 +64,7 @@ fn refused_start(dir: &Path) -> (Option<i32>, String) {
 /// problem.
 #[test]
 fn corrupt_library_stops_the_start() {
-    let good = std::fs::read(common::data_file("server-demo.json")).expect("read");
+    let good = std::fs::read(crate::support::data_file("server-demo.json")).expect("read");
 
     let truncated = demo_dir();
     std::fs::write(
@@ -102,7 +98,7 @@ fn corrupt_library_stops_the_start() {
 
     let st = tempfile::tempdir().expect("tempdir");
     let mut bytes = Vec::new();
-    common::demo_library()
+    crate::support::demo_library()
         .write_safetensors(&mut bytes)
         .expect("write");
     bytes.truncate(bytes.len() - 17);

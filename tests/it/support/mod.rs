@@ -1,10 +1,10 @@
 //! Helpers of the integration tests: a real server on `127.0.0.1:0` and a
 //! client with one method per kind of call.
 
-#![allow(dead_code)]
-
+pub mod binary;
 pub mod mutate;
 pub mod raw;
+pub mod schema;
 
 use fechner::library::Library;
 use fechner::server::{run, AppState, Config};
@@ -17,7 +17,7 @@ pub const ADMIN_TOKEN: &str = "test-admin-token";
 /// The demo gridworld library (exact timelines, H = 64, with its model).
 pub fn demo_library() -> Library {
     Library::from_json_slice(
-        include_bytes!("../data/server-demo.json"),
+        include_bytes!("../../data/server-demo.json"),
         "server-demo.json",
     )
     .expect("tests/data/server-demo.json is a valid library")
@@ -26,7 +26,7 @@ pub fn demo_library() -> Library {
 /// A Laplace-only two-state library with a stochastic policy, no model.
 pub fn laplace_library() -> Library {
     Library::from_json_slice(
-        include_bytes!("../data/server-laplace.json"),
+        include_bytes!("../../data/server-laplace.json"),
         "server-laplace.json",
     )
     .expect("tests/data/server-laplace.json is a valid library")

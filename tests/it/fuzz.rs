@@ -7,9 +7,7 @@
 //! The runs are deterministic (a fixed ChaCha seed, no failure files) and
 //! short enough for CI; raise `FUZZ_SCALE` locally for a longer pass.
 
-mod common;
-
-use common::mutate::{mutate_bytes, mutate_value, Rng, EDGE_NUMBERS, EDGE_STRINGS};
+use crate::support::mutate::{mutate_bytes, mutate_value, Rng, EDGE_NUMBERS, EDGE_STRINGS};
 use fechner::library::Library;
 use fechner::maths::discount::{Discount, Order};
 use fechner::maths::mdp::Mdp;
@@ -351,8 +349,8 @@ fn huge_spec_values_are_bounded() {
 
 fn test_state() -> AppState {
     let libraries = vec![
-        ("demo".to_string(), common::demo_library()),
-        ("laplace".to_string(), common::laplace_library()),
+        ("demo".to_string(), crate::support::demo_library()),
+        ("laplace".to_string(), crate::support::laplace_library()),
     ];
     AppState::new(libraries, Config::default())
 }
@@ -495,7 +493,7 @@ fn valid_mdps() -> Vec<Value> {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     vec![
         read(root.join("policies/fig5.mdp.json")),
-        read(common::data_file("slippery.mdp.json")),
+        read(crate::support::data_file("slippery.mdp.json")),
         general_mdp(),
     ]
 }
@@ -567,8 +565,8 @@ fn library_result_holds(
 
 fn library_files() -> Vec<Vec<u8>> {
     vec![
-        include_bytes!("data/server-demo.json").to_vec(),
-        include_bytes!("data/server-laplace.json").to_vec(),
+        include_bytes!("../data/server-demo.json").to_vec(),
+        include_bytes!("../data/server-laplace.json").to_vec(),
     ]
 }
 
@@ -599,14 +597,17 @@ fn library_json_loader_on_mutated_files() {
 }
 
 fn safetensors_files() -> Vec<Vec<u8>> {
-    [common::demo_library(), common::laplace_library()]
-        .iter()
-        .map(|lib| {
-            let mut out = Vec::new();
-            lib.write_safetensors(&mut out).expect("write safetensors");
-            out
-        })
-        .collect()
+    [
+        crate::support::demo_library(),
+        crate::support::laplace_library(),
+    ]
+    .iter()
+    .map(|lib| {
+        let mut out = Vec::new();
+        lib.write_safetensors(&mut out).expect("write safetensors");
+        out
+    })
+    .collect()
 }
 
 /// Safetensors after byte edits, biased toward the header (its length and

@@ -1,0 +1,24 @@
+//! The integration tests: one crate (one link on a 2-core machine), one
+//! module per subject, and [`support`] for what several share: a server on a
+//! real socket, the real binary on a free port, raw sockets, mutators, the
+//! OpenAPI schema validator and the tolerances.
+
+mod support;
+
+mod api_examples;
+mod browser;
+mod cli;
+mod deploy;
+mod figures;
+mod fuzz;
+mod hostile;
+mod laplace;
+mod library;
+#[cfg(unix)]
+mod lifecycle;
+mod limits;
+mod mdp;
+mod ops;
+mod reference;
+mod server;
+mod weights;
