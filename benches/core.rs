@@ -6,9 +6,10 @@
 //! Run with `cargo bench --bench core`.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use fechner::build::{build, BuildOptions};
-use fechner::library::{DecisionView, Library};
+use fechner::decision::{decide, decide_into, AtState, DecisionView};
+use fechner::library::Library;
 use fechner::maths::discount::{Discount, Order};
+use fechner::offline::build::{build, BuildOptions};
 use serde_json::{json, Value};
 use std::hint::black_box;
 use std::time::Duration;
@@ -57,19 +58,27 @@ fn bench_decide(c: &mut Criterion) {
         steps: 40.0,
         deadline: None,
     };
-    let k = Order::Post(30);
+    let k = Order::Post(fechner::maths::discount::PostK::saturating(30));
     let weights = lib.weights(&spec, k).unwrap_or_default();
     let mut group = c.benchmark_group("decide_fig5");
     group.bench_function("cached_weights", |b| {
-        b.iter(|| lib.decide(black_box(start), k, black_box(&weights), None))
+        b.iter(|| {
+            decide(
+                &AtState::new(&lib, black_box(start)),
+                k,
+                black_box(&weights),
+                None,
+            )
+        })
     });
     // The decision and its JSON as the service writes it.
     let mut out = Vec::with_capacity(1024);
     group.bench_function("cached_weights_with_json", |b| {
         b.iter(|| {
             out.clear();
-            let d = lib.decide(black_box(start), k, black_box(&weights), None);
-            DecisionView::new(&lib, &d, None).write_json(&mut out);
+            let at = AtState::new(&lib, black_box(start));
+            let d = decide(&at, k, black_box(&weights), None);
+            DecisionView::new(&at, &d, None).write_json(&mut out);
             out.len()
         })
     });
@@ -85,7 +94,7 @@ fn bench_decide(c: &mut Criterion) {
             },
             |spec| {
                 let w = lib.weights(&spec, k).unwrap_or_default();
-                lib.decide(start, k, &w, None)
+                decide(&AtState::new(&lib, start), k, &w, None)
             },
             BatchSize::SmallInput,
         )
@@ -102,7 +111,7 @@ fn bench_decide(c: &mut Criterion) {
             },
             |spec| {
                 let w = lib.weights(&spec, k).unwrap_or_default();
-                lib.decide(start, k, &w, None)
+                decide(&AtState::new(&lib, start), k, &w, None)
             },
             BatchSize::SmallInput,
         )
@@ -119,20 +128,20 @@ fn bench_decide(c: &mut Criterion) {
             t = t % 199 + 1;
             let spec = episode.shifted(black_box(t));
             let w = lib.weights(&spec, k).unwrap_or_default();
-            lib.decide(start, k, &w, None)
+            decide(&AtState::new(&lib, start), k, &w, None)
         })
     });
     // A batch of 1000 decisions at cycling states with cached weights:
     // 1000 × 5 policy evaluations.
     let n = lib.n_states();
     group.throughput(criterion::Throughput::Elements(
-        1000 * lib.policies.len() as u64,
+        1000 * lib.policies().len() as u64,
     ));
     group.bench_function("batch_1000_cached_weights", |b| {
         b.iter(|| {
             let mut chosen = 0usize;
             for i in 0..1000 {
-                let d = lib.decide(black_box(i % n), k, &weights, None);
+                let d = decide(&AtState::new(&lib, black_box(i % n)), k, &weights, None);
                 chosen += d.chosen.unwrap_or(0);
             }
             chosen
@@ -144,10 +153,11 @@ fn bench_decide(c: &mut Criterion) {
     group.bench_function("batch_1000_cached_weights_with_json", |b| {
         b.iter(|| {
             body.clear();
-            let mut d = lib.decide(start, k, &weights, None);
+            let mut d = decide(&AtState::new(&lib, start), k, &weights, None);
             for i in 0..1000 {
-                lib.decide_into(black_box(i % n), k, &weights, None, &mut d);
-                DecisionView::new(&lib, &d, None).write_json(&mut body);
+                let at = AtState::new(&lib, black_box(i % n));
+                decide_into(&at, k, &weights, None, &mut d);
+                DecisionView::new(&at, &d, None).write_json(&mut body);
                 body.push(b',');
             }
             body.len()

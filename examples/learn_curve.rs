@@ -3,9 +3,9 @@
 //!
 //!     cargo run --release --example learn_curve [-- MDP.json]
 
-use fechner::build::{build, BuildOptions};
-use fechner::fidelity::{compare_libraries, default_specs};
-use fechner::learn::{learn_from_mdp, LearnOptions};
+use fechner::offline::build::{build, BuildOptions};
+use fechner::offline::fidelity::{compare_libraries, default_specs};
+use fechner::offline::learn::{learn_from_mdp, LearnOptions};
 
 fn main() {
     let path = std::env::args()
@@ -46,7 +46,7 @@ fn main() {
         let (e3, a3) = compare_libraries(&exact, &lib, 3, &specs);
         println!(
             "| {episodes} | {:.1e} | {} | {e1:.2e}, {:.1}% | {e3:.2e}, {:.1}% |",
-            lib.precision.unwrap_or(0.0),
+            lib.precision().unwrap_or(0.0),
             lib.max_k(),
             100.0 * a1,
             100.0 * a3

@@ -5,33 +5,30 @@
 //! a log-compressed *timeline* of expected future reward, from which the value
 //! under any discount function is one weighted sum. Online, a caller sends
 //! `state + discount spec` and gets back the policy of largest value and its
-//! action; the spec may change on every call.
+//! action; the spec may change on every call. The formats, the maths and the
+//! conventions are in `docs/reference.md`.
 //!
 //! # Layout
 //!
-//! - [`maths`]: the mathematics, pure (slices in, `Result` out; no I/O):
-//!   - [`maths::special`]: log-gamma, Poisson tails, exponential integral.
-//!   - [`maths::discount`]: discount specs (§3 of the contract), validated and shiftable.
-//!   - [`maths::weights`]: Post-k weights `F_k(τ) = E[f(τ/U)]`, `U ~ Gamma(k, k)`.
-//!   - [`maths::mdp`]: MDPs, gridworld and general form, parsed and validated.
-//!   - [`maths::policy`]: policies (`goals`, `optimal:γ,…`, `explicit`).
-//!   - [`maths::evaluate`]: exact timelines `g(τ)` and Laplace samples `V_γ`.
-//!   - [`maths::inversion`]: values and timelines from Laplace samples alone (fit, online Post).
+//! Data flows one way, down this list: nothing reaches back up.
+//!
+//! - [`maths`]: the mathematics, pure (slices in, `Result` out; no I/O): special
+//!   functions, discount specs, Post-k weights, MDPs and their sampler,
+//!   policies, exact evaluation, inversion of Laplace samples, rows and dot
+//!   products, the seeded generator.
 //! - [`library`]: the `fechner.library/v1` file format (JSON and safetensors):
-//!   read, validate, write; values and decisions.
-//! - [`build`]: MDP file to library (what `fechner build` runs).
-//! - [`server`]: the HTTP/JSON decision service (`fechner serve`).
-//! - [`learn`]: TD(0) over a whole γ grid at once, to a Laplace-only library (`fechner learn`).
-//! - [`rng`]: the seeded generator of rollouts, learning and noise.
-//! - [`fidelity`]: a Laplace-only library against the exact one (`fechner fidelity`).
+//!   read, validate, write; the in-memory [`library::Library`].
+//! - [`decision`]: choosing among candidate rows (whatever source they come
+//!   from) under a spec, and the decision JSON.
+//! - [`offline`]: making libraries and studying them: `fechner build`,
+//!   `fechner learn`, `fechner fidelity`.
 //! - [`figures`]: the paper's figures recomputed and drawn as SVG (`fechner figures`).
+//! - [`server`]: the HTTP/JSON decision service (`fechner serve`).
 #![warn(missing_docs)]
 
-pub mod build;
-pub mod fidelity;
+pub mod decision;
 pub mod figures;
-pub mod learn;
 pub mod library;
 pub mod maths;
-pub mod rng;
+pub mod offline;
 pub mod server;

@@ -1,13 +1,20 @@
 //! The `fechner` command line: `build`, `serve`, `decide`, `fidelity`, `learn`,
-//! `figures`. It parses flags and
-//! calls the library; errors go to stderr with exit status 2 (input) or 1
-//! (anything else).
+//! `figures`. Each subcommand has an arguments struct that yields its
+//! settings; this file parses them and calls the library. Errors go to
+//! stderr, with every cause, and exit status 2 (input) or 1 (anything else).
 
-use clap::{Parser, Subcommand};
-use fechner::build::{build, BuildOptions, DEFAULT_GAMMAS, DEFAULT_HORIZON};
-use fechner::library::Library;
+use clap::{Args, Parser, Subcommand};
+use fechner::decision::{decide, to_json, AtState};
+use fechner::library::{is_safetensors, Library};
 use fechner::maths::discount::{Discount, Order};
 use fechner::maths::policy::PolicySpec;
+use fechner::maths::InputError;
+use fechner::offline::build::{build, BuildOptions, DEFAULT_GAMMAS, DEFAULT_HORIZON};
+use fechner::offline::fidelity::{fidelity, markdown, FidelityOptions};
+use fechner::offline::learn::{learn_from_mdp, learn_from_transitions, LearnOptions};
+use fechner::server::REFERENCE_ID;
+use std::error::Error;
+use std::fmt;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -24,90 +31,17 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Build a policy library from an MDP file (gridworld or general form).
-    Build {
-        /// The MDP file (JSON).
-        mdp: PathBuf,
-        /// Where to write the library (`.json`, or `.safetensors`).
-        #[arg(short, long)]
-        output: PathBuf,
-        /// Policies: goals | optimal:γ,… | explicit [default: the file's own
-        /// policies where it has them, else goals for a gridworld].
-        #[arg(long)]
-        policies: Option<String>,
-        /// Number of discount factors; σ = −ln γ is log-spaced over [1/(4H), 4].
-        #[arg(long, default_value_t = DEFAULT_GAMMAS)]
-        gammas: usize,
-        /// Timeline horizon H: exact timelines hold τ = 1..H.
-        #[arg(long, default_value_t = DEFAULT_HORIZON)]
-        horizon: usize,
-        /// The library's default Post order k (1..1000 or exact).
-        #[arg(long, default_value = "30")]
-        k: String,
-        /// Write a Laplace-only library (values, no exact timelines).
-        #[arg(long)]
-        no_timelines: bool,
-    },
+    Build(BuildArgs),
     /// Serve libraries over HTTP/JSON.
     Serve(fechner::server::ServeArgs),
     /// Print the decision for one state and discount spec (offline).
-    Decide {
-        /// The library file.
-        library: PathBuf,
-        /// The state: a label, else an index.
-        state: String,
-        /// The discount spec, JSON, e.g. '{"kind":"horizon","steps":20}'.
-        #[arg(long)]
-        discount: String,
-        /// Post order k (1..1000 or exact) [default: the library's].
-        #[arg(long)]
-        k: Option<String>,
-    },
+    Decide(DecideArgs),
     /// Measure a Laplace-only library against the exact one on an MDP
     /// (markdown table on stdout).
-    Fidelity {
-        /// The MDP file (JSON).
-        mdp: PathBuf,
-        /// Number of discount factors.
-        #[arg(long, default_value_t = DEFAULT_GAMMAS)]
-        gammas: usize,
-        /// Timeline horizon H.
-        #[arg(long, default_value_t = DEFAULT_HORIZON)]
-        horizon: usize,
-        /// Seed of the sample noise.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-    },
+    Fidelity(FidelityArgs),
     /// Learn a Laplace-only library by TD(0) over the whole γ grid at once,
     /// from episodes sampled on the MDP or from logged transitions.
-    Learn {
-        /// The MDP file (JSON): states, actions, policies, and the model
-        /// episodes are sampled on.
-        mdp: PathBuf,
-        /// Where to write the library (`.json` or `.safetensors`).
-        #[arg(short, long)]
-        output: PathBuf,
-        /// Policies: goals | optimal:γ,… | explicit.
-        #[arg(long)]
-        policies: Option<String>,
-        /// Episodes per policy.
-        #[arg(long, default_value_t = 1000)]
-        episodes: usize,
-        /// Seed of the sampling.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Number of discount factors.
-        #[arg(long, default_value_t = DEFAULT_GAMMAS)]
-        gammas: usize,
-        /// Timeline range H of the library.
-        #[arg(long, default_value_t = DEFAULT_HORIZON)]
-        horizon: usize,
-        /// Learn from logged transitions (JSON lines {"s","a","r","s2","done"}) instead.
-        #[arg(long, requires = "policy")]
-        transitions: Option<PathBuf>,
-        /// The policy the logged transitions follow.
-        #[arg(long)]
-        policy: Option<String>,
-    },
+    Learn(LearnArgs),
     /// Redraw the paper's figures 1–6 and S1 from this crate's own maths, as
     /// SVG files in OUTDIR.
     Figures {
@@ -116,133 +50,281 @@ enum Command {
     },
 }
 
-/// A failure and its exit status.
-enum Failure {
-    /// Bad input: exit status 2.
-    Input(String),
-    /// Anything else: exit status 1.
-    Other(String),
+/// `fechner build`.
+#[derive(Args)]
+struct BuildArgs {
+    /// The MDP file (JSON).
+    mdp: PathBuf,
+    /// Where to write the library (`.json`, or `.safetensors`).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Policies: goals | optimal:γ,… | explicit [default: the file's own
+    /// policies where it has them, else goals for a gridworld].
+    #[arg(long)]
+    policies: Option<String>,
+    /// Number of discount factors; σ = −ln γ is log-spaced over [1/(4H), 4].
+    #[arg(long, default_value_t = DEFAULT_GAMMAS)]
+    gammas: usize,
+    /// Timeline horizon H: exact timelines hold τ = 1..H.
+    #[arg(long, default_value_t = DEFAULT_HORIZON)]
+    horizon: usize,
+    /// The library's default Post order k (1..1000 or exact).
+    #[arg(long, default_value = "30")]
+    k: String,
+    /// Write a Laplace-only library (values, no exact timelines).
+    #[arg(long)]
+    no_timelines: bool,
+}
+
+impl BuildArgs {
+    /// The build settings these arguments give.
+    fn options(&self) -> Result<BuildOptions, Failure> {
+        Ok(BuildOptions {
+            policies: policy_spec(self.policies.as_deref())?,
+            gammas: self.gammas,
+            horizon: self.horizon,
+            k: order_flag(&self.k)?,
+            timelines: !self.no_timelines,
+        })
+    }
+}
+
+/// `fechner decide`.
+#[derive(Args)]
+struct DecideArgs {
+    /// The library file, or `fig5` for the built-in reference library.
+    library: PathBuf,
+    /// The state: a label, else an index.
+    state: String,
+    /// The discount spec, JSON, e.g. '{"kind":"horizon","steps":20}'.
+    #[arg(long)]
+    discount: String,
+    /// Post order k (1..1000 or exact) [default: the library's].
+    #[arg(long)]
+    k: Option<String>,
+}
+
+/// `fechner fidelity`.
+#[derive(Args)]
+struct FidelityArgs {
+    /// The MDP file (JSON).
+    mdp: PathBuf,
+    /// Number of discount factors.
+    #[arg(long, default_value_t = DEFAULT_GAMMAS)]
+    gammas: usize,
+    /// Timeline horizon H.
+    #[arg(long, default_value_t = DEFAULT_HORIZON)]
+    horizon: usize,
+    /// Seed of the sample noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+impl FidelityArgs {
+    /// The measurement settings these arguments give.
+    fn options(&self) -> FidelityOptions {
+        FidelityOptions {
+            gammas: self.gammas,
+            horizon: self.horizon,
+            seed: self.seed,
+            ..FidelityOptions::default()
+        }
+    }
+}
+
+/// `fechner learn`.
+#[derive(Args)]
+struct LearnArgs {
+    /// The MDP file (JSON): states, actions, policies, and the model
+    /// episodes are sampled on.
+    mdp: PathBuf,
+    /// Where to write the library (`.json` or `.safetensors`).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Policies: goals | optimal:γ,… | explicit.
+    #[arg(long)]
+    policies: Option<String>,
+    /// Episodes per policy.
+    #[arg(long, default_value_t = 1000)]
+    episodes: usize,
+    /// Seed of the sampling.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Number of discount factors.
+    #[arg(long, default_value_t = DEFAULT_GAMMAS)]
+    gammas: usize,
+    /// Timeline range H of the library.
+    #[arg(long, default_value_t = DEFAULT_HORIZON)]
+    horizon: usize,
+    /// Learn from logged transitions (JSON lines {"s","a","r","s2","done"}) instead.
+    #[arg(long, requires = "policy")]
+    transitions: Option<PathBuf>,
+    /// The policy the logged transitions follow.
+    #[arg(long)]
+    policy: Option<String>,
+}
+
+impl LearnArgs {
+    /// The learning settings these arguments give.
+    fn options(&self) -> Result<LearnOptions, Failure> {
+        Ok(LearnOptions {
+            policies: policy_spec(self.policies.as_deref())?,
+            episodes: self.episodes,
+            seed: self.seed,
+            gammas: self.gammas,
+            horizon: self.horizon,
+            ..LearnOptions::default()
+        })
+    }
+}
+
+/// A failure: what was being done, its cause chain, and the exit status.
+#[derive(Debug)]
+struct Failure {
+    input: bool,
+    message: String,
+    source: Option<Box<dyn Error + Send + Sync>>,
+}
+
+impl Failure {
+    /// Bad input (exit status 2).
+    fn input(message: impl Into<String>) -> Failure {
+        Failure {
+            input: true,
+            message: message.into(),
+            source: None,
+        }
+    }
+
+    /// Anything else (exit status 1), caused by `source`.
+    fn other(message: impl Into<String>, source: impl Error + Send + Sync + 'static) -> Failure {
+        Failure {
+            input: false,
+            message: message.into(),
+            source: Some(Box::new(source)),
+        }
+    }
+
+    /// Bad input caused by `source`.
+    fn input_from(
+        message: impl Into<String>,
+        source: impl Error + Send + Sync + 'static,
+    ) -> Failure {
+        Failure {
+            input: true,
+            ..Failure::other(message, source)
+        }
+    }
+}
+
+impl fmt::Display for Failure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl Error for Failure {
+    fn source(&self) -> Option<&(dyn Error + 'static)> {
+        self.source.as_deref().map(|e| e as &(dyn Error + 'static))
+    }
+}
+
+/// `e` and each of its causes, joined by `: ` (the whole chain, on one line).
+fn chain(e: &dyn Error) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        out.push_str(": ");
+        out.push_str(&c.to_string());
+        cause = c.source();
+    }
+    out
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Build {
-            mdp,
-            output,
-            policies,
-            gammas,
-            horizon,
-            k,
-            no_timelines,
-        } => run_build(
-            &mdp,
-            &output,
-            policies.as_deref(),
-            gammas,
-            horizon,
-            &k,
-            no_timelines,
-        ),
+        Command::Build(args) => run_build(&args),
         Command::Serve(args) => return fechner::server::serve_command(args),
-        Command::Decide {
-            library,
-            state,
-            discount,
-            k,
-        } => run_decide(&library, &state, &discount, k.as_deref()),
-        Command::Fidelity {
-            mdp,
-            gammas,
-            horizon,
-            seed,
-        } => run_fidelity(&mdp, gammas, horizon, seed),
-        Command::Learn {
-            mdp,
-            output,
-            policies,
-            episodes,
-            seed,
-            gammas,
-            horizon,
-            transitions,
-            policy,
-        } => run_learn(
-            &mdp,
-            &output,
-            policies.as_deref(),
-            fechner::learn::LearnOptions {
-                episodes,
-                seed,
-                gammas,
-                horizon,
-                ..Default::default()
-            },
-            transitions.as_deref().zip(policy.as_deref()),
-        ),
+        Command::Decide(args) => run_decide(&args),
+        Command::Fidelity(args) => run_fidelity(&args),
+        Command::Learn(args) => run_learn(&args),
         Command::Figures { outdir } => fechner::figures::write_all(&outdir)
             .map(|paths| paths.iter().for_each(|p| println!("{}", p.display())))
-            .map_err(|e| Failure::Other(format!("{}: {e}", outdir.display()))),
+            .map_err(|e| Failure::other(outdir.display().to_string(), e)),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(Failure::Input(msg)) => {
-            eprintln!("fechner: {msg}");
-            ExitCode::from(2)
-        }
-        Err(Failure::Other(msg)) => {
-            eprintln!("fechner: {msg}");
-            ExitCode::from(1)
+        Err(f) => {
+            eprintln!("fechner: {}", chain(&f));
+            ExitCode::from(if f.input { 2 } else { 1 })
         }
     }
 }
 
+/// `--policies`, parsed.
+fn policy_spec(text: Option<&str>) -> Result<Option<PolicySpec>, Failure> {
+    text.map(PolicySpec::parse)
+        .transpose()
+        .map_err(|e| Failure::input(e.to_string()))
+}
+
+/// `--k`, parsed.
+fn order_flag(text: &str) -> Result<Order, Failure> {
+    Order::parse(text).map_err(|e| Failure::input(format!("--k: {}", e.message)))
+}
+
+/// A file name's stem without `.mdp`: the name of what is built from it.
+fn stem(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().trim_end_matches(".mdp").to_string())
+        .unwrap_or_default()
+}
+
 fn read_json(path: &Path) -> Result<serde_json::Value, Failure> {
     let text = std::fs::read(path)
-        .map_err(|e| Failure::Input(format!("{}: cannot read: {e}", path.display())))?;
+        .map_err(|e| Failure::input_from(format!("{}: cannot read", path.display()), e))?;
     serde_json::from_slice(&text)
-        .map_err(|e| Failure::Input(format!("{}: not valid JSON: {e}", path.display())))
+        .map_err(|e| Failure::input_from(format!("{}: not valid JSON", path.display()), e))
+}
+
+/// An MDP-file problem, naming the file.
+fn in_file(path: &Path) -> impl Fn(InputError) -> Failure + '_ {
+    move |e| Failure::input(format!("{}: {e}", path.display()))
+}
+
+/// Checks that `output` names an encoding: `.json` or `.safetensors`.
+fn check_output(output: &Path) -> Result<(), Failure> {
+    let json = output
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    if json || is_safetensors(output) {
+        Ok(())
+    } else {
+        Err(Failure::input(format!(
+            "{}: -o must end in .json or .safetensors (the encoding is chosen by the extension)",
+            output.display()
+        )))
+    }
 }
 
 /// Writes `library` to `output`, in the encoding its extension names.
 fn write_library(library: &Library, output: &Path) -> Result<(), Failure> {
-    let file = std::fs::File::create(output)
-        .map_err(|e| Failure::Other(format!("{}: cannot create: {e}", output.display())))?;
-    let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
     library
-        .write_for_path(output, &mut w)
-        .and_then(|()| std::io::Write::flush(&mut w))
-        .map_err(|e| Failure::Other(format!("{}: cannot write: {e}", output.display())))
+        .save(output)
+        .map_err(|e| Failure::other(format!("{}: cannot create or write", output.display()), e))
 }
 
-fn run_build(
-    mdp_path: &Path,
-    output: &Path,
-    policies: Option<&str>,
-    gammas: usize,
-    horizon: usize,
-    k: &str,
-    no_timelines: bool,
-) -> Result<(), Failure> {
+fn run_build(args: &BuildArgs) -> Result<(), Failure> {
     let started = Instant::now();
     // Progress is printed once a build has run this long (1 s; tests lower it).
     let quiet_for = std::env::var("FECHNER_PROGRESS_AFTER_MS")
         .ok()
         .and_then(|v| v.parse().ok())
         .map_or(Duration::from_secs(1), Duration::from_millis);
-    let input = |e: fechner::maths::InputError| Failure::Input(e.to_string());
-    let opts = BuildOptions {
-        policies: policies.map(PolicySpec::parse).transpose().map_err(input)?,
-        gammas,
-        horizon,
-        k: Order::parse(k).map_err(|e| Failure::Input(format!("--k: {}", e.message)))?,
-        timelines: !no_timelines,
-    };
-    let doc = read_json(mdp_path)?;
-    let stem = mdp_path
-        .file_stem()
-        .map(|s| s.to_string_lossy().trim_end_matches(".mdp").to_string())
-        .unwrap_or_default();
+    let opts = args.options()?;
+    check_output(&args.output)?;
+    let doc = read_json(&args.mdp)?;
     let progress = |done: usize, total: usize| {
         let elapsed = started.elapsed();
         if elapsed >= quiet_for {
@@ -252,14 +334,13 @@ fn run_build(
             );
         }
     };
-    let library = build(&doc, &stem, &opts, &progress)
-        .map_err(|e| Failure::Input(format!("{}: {e}", mdp_path.display())))?;
-    write_library(&library, output)?;
+    let library = build(&doc, &stem(&args.mdp), &opts, &progress).map_err(in_file(&args.mdp))?;
+    write_library(&library, &args.output)?;
     if started.elapsed() >= quiet_for {
         eprintln!(
             "fechner: wrote {} ({} policies, {} states) in {:.1} s",
-            output.display(),
-            library.policies.len(),
+            args.output.display(),
+            library.policies().len(),
             library.n_states(),
             started.elapsed().as_secs_f64()
         );
@@ -267,74 +348,59 @@ fn run_build(
     Ok(())
 }
 
-fn run_decide(library: &Path, state: &str, discount: &str, k: Option<&str>) -> Result<(), Failure> {
-    let lib = Library::load(library).map_err(|e| Failure::Input(e.to_string()))?;
-    let spec: serde_json::Value = serde_json::from_str(discount)
-        .map_err(|e| Failure::Input(format!("--discount: not valid JSON: {e}")))?;
+/// The library a `decide` names: a file, or the built-in one by its id.
+fn decide_library(path: &Path) -> Result<Library, Failure> {
+    if !path.exists() && path.as_os_str() == REFERENCE_ID {
+        return Ok(Library::reference());
+    }
+    Library::load(path).map_err(|e| Failure::input(e.to_string()))
+}
+
+fn run_decide(args: &DecideArgs) -> Result<(), Failure> {
+    let lib = decide_library(&args.library)?;
+    let spec: serde_json::Value = serde_json::from_str(&args.discount)
+        .map_err(|e| Failure::input_from("--discount: not valid JSON", e))?;
     let discount =
-        Discount::from_json(&spec, "--discount").map_err(|e| Failure::Input(e.to_string()))?;
-    let k = match k {
-        Some(text) => {
-            Order::parse(text).map_err(|e| Failure::Input(format!("--k: {}", e.message)))?
-        }
-        None => lib.default_k,
+        Discount::from_json(&spec, "--discount").map_err(|e| Failure::input(e.to_string()))?;
+    let k = match &args.k {
+        Some(text) => order_flag(text)?,
+        None => lib.default_k(),
     };
-    let s = lib.resolve_state_text(state).ok_or_else(|| {
-        Failure::Input(format!(
-            "unknown state {state:?}: give a label such as {:?} or an index below {}",
-            lib.states[0],
-            lib.n_states()
+    let s = lib.resolve_state_text(&args.state).ok_or_else(|| {
+        Failure::input(format!(
+            "unknown state {:?}: {}",
+            args.state,
+            lib.state_hint()
         ))
     })?;
     let weights = lib
         .weights(&discount, k)
-        .map_err(|e| Failure::Input(e.to_string()))?;
-    let decision = lib.decide(s, k, &weights, None);
-    println!("{}", lib.decision_json(&decision));
+        .map_err(|e| Failure::input(e.to_string()))?;
+    let at = AtState::new(&lib, s);
+    println!("{}", to_json(&at, &decide(&at, k, &weights, None)));
     Ok(())
 }
 
-fn run_fidelity(mdp: &Path, gammas: usize, horizon: usize, seed: u64) -> Result<(), Failure> {
-    let doc = read_json(mdp)?;
-    let opts = fechner::fidelity::FidelityOptions {
-        gammas,
-        horizon,
-        seed,
-        ..Default::default()
-    };
-    let stem = mdp
-        .file_stem()
-        .map(|s| s.to_string_lossy().trim_end_matches(".mdp").to_string())
-        .unwrap_or_default();
-    let report = fechner::fidelity::fidelity(&doc, &stem, &opts)
-        .map_err(|e| Failure::Input(format!("{}: {e}", mdp.display())))?;
-    print!("{}", fechner::fidelity::markdown(&report));
+fn run_fidelity(args: &FidelityArgs) -> Result<(), Failure> {
+    let doc = read_json(&args.mdp)?;
+    let report = fidelity(&doc, &stem(&args.mdp), &args.options()).map_err(in_file(&args.mdp))?;
+    print!("{}", markdown(&report));
     Ok(())
 }
 
-fn run_learn(
-    mdp: &Path,
-    output: &Path,
-    policies: Option<&str>,
-    mut opts: fechner::learn::LearnOptions,
-    transitions: Option<(&Path, &str)>,
-) -> Result<(), Failure> {
-    let input = |e: fechner::maths::InputError| Failure::Input(e.to_string());
-    opts.policies = policies.map(PolicySpec::parse).transpose().map_err(input)?;
-    let doc = read_json(mdp)?;
-    let stem = mdp
-        .file_stem()
-        .map(|s| s.to_string_lossy().trim_end_matches(".mdp").to_string())
-        .unwrap_or_default();
-    let library = match transitions {
-        None => fechner::learn::learn_from_mdp(&doc, &stem, &opts)
-            .map_err(|e| Failure::Input(format!("{}: {e}", mdp.display())))?,
-        Some((path, policy)) => {
+fn run_learn(args: &LearnArgs) -> Result<(), Failure> {
+    let opts = args.options()?;
+    check_output(&args.output)?;
+    let doc = read_json(&args.mdp)?;
+    let name = stem(&args.mdp);
+    let library = match (&args.transitions, &args.policy) {
+        (Some(path), Some(policy)) => {
             let text = std::fs::read_to_string(path)
-                .map_err(|e| Failure::Input(format!("{}: cannot read: {e}", path.display())))?;
-            fechner::learn::learn_from_transitions(&doc, &stem, &opts, policy, &text)
-                .map_err(|e| Failure::Input(format!("{}: {e}", path.display())))?
+                .map_err(|e| Failure::input_from(format!("{}: cannot read", path.display()), e))?;
+            learn_from_transitions(&doc, &name, &opts, policy, &text)
+                .map_err(|e| Failure::input(format!("{}: {e}", path.display())))?
         }
+        _ => learn_from_mdp(&doc, &name, &opts).map_err(in_file(&args.mdp))?,
     };
-    write_library(&library, output)
+    write_library(&library, &args.output)
 }

@@ -10,8 +10,9 @@
 
 pub mod plot;
 
+use crate::decision::{decide, AtState};
 use crate::library::Library;
-use crate::maths::discount::{Discount, Order};
+use crate::maths::discount::{Discount, Order, PostK};
 use crate::maths::evaluate::default_gammas;
 use crate::maths::inversion::{online_post_timeline, Inverter, DEFAULT_FIT};
 use crate::maths::policy::Action;
@@ -97,7 +98,7 @@ fn lemma1(k: u32, tau: usize, m: f64) -> f64 {
         steps: m,
         deadline: None,
     };
-    weight_at(&d, Order::Post(k), tau)
+    weight_at(&d, Order::Post(PostK::saturating(k)), tau)
 }
 
 /// `n + 1` points evenly spaced over `[lo, hi]`.
@@ -199,7 +200,7 @@ fn fig2() -> String {
             steps: m,
             deadline: None,
         };
-        let w = weights(&d, Order::Post(k), n);
+        let w = weights(&d, Order::Post(PostK::saturating(k)), n);
         for (row, v) in w.iter().enumerate() {
             values[row][col] = *v;
         }
@@ -336,7 +337,7 @@ fn fig4() -> String {
             Axis::linear(0.0, xmax, "τ* (steps into the future)"),
             Axis::linear(0.0, ymax, "g̃ₖ(τ*)").with_ticks(&[0.0, 0.02, 0.04, 0.06]),
         );
-        let area = weight_at(spec, Order::Post(k), tau);
+        let area = weight_at(spec, Order::Post(PostK::saturating(k)), tau);
         panel.frame(&mut c, &format!("{name}: area {area:.4}"));
         let hi = hi.unwrap_or(xmax);
         let shaded: Vec<(f64, f64)> = curve
@@ -375,11 +376,8 @@ struct Route {
 /// Algorithm 1 on the reference library with a horizon spec shifted at every
 /// step (the remaining horizon), `k = "exact"`, on its deterministic model.
 fn algorithm1(lib: &Library, horizon: usize) -> Result<Route, String> {
-    let model = lib
-        .model
-        .as_ref()
-        .ok_or("the reference library has no model")?;
-    let mdp = &model.mdp;
+    let model = lib.model().ok_or("the reference library has no model")?;
+    let mdp = model.mdp();
     let grid = mdp
         .grid
         .as_ref()
@@ -402,9 +400,9 @@ fn algorithm1(lib: &Library, horizon: usize) -> Result<Route, String> {
         let w = lib
             .weights(&base.shifted(t as u64), Order::Exact)
             .map_err(|e| e.to_string())?;
-        let d = lib.decide(s, Order::Exact, &w, None);
+        let d = decide(&AtState::new(lib, s), Order::Exact, &w, None);
         let Some(p) = d.chosen else { break };
-        let a = match &lib.policies[p].actions[s] {
+        let a = match &lib.policies()[p].actions[s] {
             Action::Det(a) => *a,
             other => other.most_probable().ok_or("no action")?,
         };
@@ -416,8 +414,8 @@ fn algorithm1(lib: &Library, horizon: usize) -> Result<Route, String> {
             .iter()
             .max_by(|x, y| x.prob.total_cmp(&y.prob))
             .ok_or("an action without outcomes")?;
-        if path.policies.last() != Some(&lib.policies[p].name) {
-            path.policies.push(lib.policies[p].name.clone());
+        if path.policies.last() != Some(&lib.policies()[p].name) {
+            path.policies.push(lib.policies()[p].name.clone());
         }
         path.reward += o.reward;
         s = o.next;
@@ -430,12 +428,9 @@ fn algorithm1(lib: &Library, horizon: usize) -> Result<Route, String> {
 /// horizons T, one colour per T.
 fn fig5() -> Result<String, String> {
     let lib = Library::reference();
-    let model = lib
-        .model
-        .as_ref()
-        .ok_or("the reference library has no model")?;
+    let model = lib.model().ok_or("the reference library has no model")?;
     let grid = model
-        .mdp
+        .mdp()
         .grid
         .as_ref()
         .ok_or("the reference model is not a gridworld")?;

@@ -2,6 +2,7 @@
 //! row-major `Vec<f64>` with their shape checked, and written back the same
 //! way: library files hold tens of millions of numbers, so no nested `Vec`s.
 
+use crate::maths::rows::Row;
 use serde::de::{self, DeserializeSeed, SeqAccess, Visitor};
 use serde::ser::{SerializeSeq, Serializer};
 use serde::{Deserialize, Deserializer, Serialize};
@@ -97,7 +98,7 @@ pub struct Nested<'a> {
     /// Lengths of the levels.
     pub dims: &'a [usize],
     /// The numbers.
-    pub data: &'a [f64],
+    pub data: Row<'a>,
 }
 
 impl Serialize for Nested<'_> {
@@ -106,8 +107,8 @@ impl Serialize for Nested<'_> {
             [] => s.serialize_seq(Some(0))?.end(),
             [n] => {
                 let mut seq = s.serialize_seq(Some(*n))?;
-                for x in &self.data[..*n] {
-                    seq.serialize_element(x)?;
+                for i in 0..*n {
+                    seq.serialize_element(&self.data.get(i))?;
                 }
                 seq.end()
             }
@@ -117,7 +118,7 @@ impl Serialize for Nested<'_> {
                 for i in 0..*n {
                     seq.serialize_element(&Nested {
                         dims: rest,
-                        data: &self.data[i * stride..(i + 1) * stride],
+                        data: self.data.slice(i * stride, (i + 1) * stride),
                     })?;
                 }
                 seq.end()
@@ -138,7 +139,7 @@ mod tests {
         assert_eq!(f.data, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
         let text = serde_json::to_string(&Nested {
             dims: &f.dims,
-            data: &f.data,
+            data: Row::F64(&f.data),
         })
         .unwrap();
         assert_eq!(text, "[[[1.0,2.0],[3.0,4.0],[5.0,6.0]]]");

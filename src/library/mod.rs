@@ -1,22 +1,27 @@
-//! The policy library file, `fechner.library/v1` (contract §5): serde types,
-//! load with validation, save; and the in-memory [`Library`] the server and
-//! `fechner decide` answer from.
+//! The policy library file, `fechner.library/v1` (reference §5): load with
+//! validation, save; and the in-memory [`Library`] the server and `fechner
+//! decide` answer from.
+//!
+//! A [`Library`] is valid by construction: every way of making one (a JSON
+//! file, a safetensors file, [`Library::from_parts`]) goes through the same
+//! checks, its fields are private, and the few changes allowed afterwards
+//! ([`Library::with_precision`], [`Library::with_default_k`]) check again.
 
 mod file;
 mod flat;
-pub mod jsontext;
+mod numbers;
 mod safetensors;
-mod view;
 
-pub use flat::{Flat3, Nested};
+pub use numbers::Numbers;
 pub use safetensors::F32_PRECISION;
-pub use view::{write_str, write_u64, DecisionView, KJson};
 
-use crate::maths::discount::{Discount, Order, MAX_K};
+use crate::maths::discount::{Discount, Order, PostK, MAX_K};
 use crate::maths::inversion::{Inverter, DEFAULT_FIT};
 use crate::maths::mdp::{Mdp, PROBABILITY_SUM_TOLERANCE};
 use crate::maths::policy::{Action, Policy};
+use crate::maths::rows::Row;
 use crate::maths::InputError;
+use flat::Nested;
 use serde::ser::{SerializeMap, Serializer};
 use serde::Serialize;
 use serde_json::{json, Map, Value};
@@ -27,7 +32,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 /// `defaults.k` when a file gives none.
-pub const DEFAULT_K: Order = Order::Post(30);
+pub const DEFAULT_K: Order = Order::Post(PostK::saturating(30));
 /// Timeline range of a Laplace-only library when `defaults.horizon` is absent.
 pub const DEFAULT_LAPLACE_HORIZON: usize = 1024;
 /// Largest timeline range H a library may have.
@@ -36,53 +41,71 @@ pub const MAX_HORIZON: usize = 1 << 20;
 /// The format tag of library files.
 pub const FORMAT: &str = "fechner.library/v1";
 
-/// Exact timelines stored in a library.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Timelines {
-    /// H: timelines hold τ = 1..=H.
-    pub horizon: usize,
-    /// `g[((p · n) + s) · H + τ − 1]`.
-    pub g: Vec<f64>,
-}
-
 /// The model a library was built from, enabling rollouts.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Model {
+    document: Value,
+    mdp: Mdp,
+}
+
+impl Model {
     /// The MDP document as stored in the file (order preserved).
-    pub document: serde_json::Value,
+    pub fn document(&self) -> &Value {
+        &self.document
+    }
+
     /// The parsed, validated MDP; its states and actions are the library's.
-    pub mdp: Mdp,
+    pub fn mdp(&self) -> &Mdp {
+        &self.mdp
+    }
+}
+
+/// Everything a library is made of, before validation: the argument of
+/// [`Library::from_parts`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Parts {
+    /// The library's name.
+    pub name: String,
+    /// A description (may be empty).
+    pub description: String,
+    /// State labels, distinct.
+    pub states: Vec<String>,
+    /// Action names, distinct.
+    pub actions: Vec<String>,
+    /// The policies, in library order, with distinct names.
+    pub policies: Vec<Policy>,
+    /// The γ grid, strictly increasing in (0, 1).
+    pub gammas: Vec<f64>,
+    /// `values[((p · n) + s) · m + j] = V_γj(s)` under policy p (ordinary convention).
+    pub values: Numbers,
+    /// Exact timelines `g[((p · n) + s) · H + τ − 1]`, τ = 1..=H, H = `horizon`;
+    /// `None` for a Laplace-only library.
+    pub timelines: Option<Numbers>,
+    /// The MDP document the library was built from (enables rollouts).
+    pub model: Option<Value>,
+    /// `defaults.k`.
+    pub default_k: Order,
+    /// H: the exact timelines' length, or a Laplace-only library's timeline range.
+    pub horizon: usize,
+    /// `defaults.precision`: the relative precision ε of `values`.
+    pub precision: Option<f64>,
 }
 
 /// A validated policy library in memory. Once it exists it is valid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Library {
-    /// The file's `name`.
-    pub name: String,
-    /// The file's `description` (may be empty).
-    pub description: String,
-    /// State labels.
-    pub states: Vec<String>,
-    /// Action names.
-    pub actions: Vec<String>,
-    /// The policies, in file order.
-    pub policies: Vec<Policy>,
-    /// The γ grid, strictly increasing in (0, 1).
-    pub gammas: Vec<f64>,
-    /// `values[((p · n) + s) · m + j] = V_γj(s)` under policy p (ordinary convention).
-    pub values: Vec<f64>,
-    /// Exact timelines; `None` for a Laplace-only library.
-    pub timelines: Option<Timelines>,
-    /// The model, if the file has one.
-    pub model: Option<Model>,
-    /// `defaults.k`.
-    pub default_k: Order,
-    /// Timeline range H: the exact timelines' horizon, or `defaults.horizon`.
-    pub horizon: usize,
-    /// `defaults.precision`: the relative precision ε of `values` that a
-    /// Laplace-only library states (`|V̂ − V| ≤ ε·M`); `None` assumes
-    /// [`crate::maths::inversion::DEFAULT_PRECISION`].
-    pub precision: Option<f64>,
+    name: String,
+    description: String,
+    states: Vec<String>,
+    actions: Vec<String>,
+    policies: Vec<Policy>,
+    gammas: Vec<f64>,
+    values: Numbers,
+    timelines: Option<Numbers>,
+    model: Option<Model>,
+    default_k: Order,
+    horizon: usize,
+    precision: Option<f64>,
     state_index: HashMap<String, usize>,
     /// The inversion of a Laplace-only library's grid, and its max_k.
     laplace: Option<Arc<Laplace>>,
@@ -119,6 +142,16 @@ pub struct LibraryError {
     pub problem: String,
 }
 
+impl LibraryError {
+    /// A problem of `source`.
+    pub fn new(source: impl Into<String>, problem: impl Into<String>) -> Self {
+        LibraryError {
+            source: source.into(),
+            problem: problem.into(),
+        }
+    }
+}
+
 impl fmt::Display for LibraryError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}: {}", self.source, self.problem)
@@ -127,22 +160,70 @@ impl fmt::Display for LibraryError {
 
 impl std::error::Error for LibraryError {}
 
-/// The values of the chosen policies at one state, and the decision.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Decision {
-    /// The state index.
-    pub state: usize,
-    /// The order used.
-    pub k: Order,
-    /// The chosen policy (index into the library's policies): the largest value
-    /// among those that act here, ties to the lowest index; `None` in a terminal
-    /// state or where no policy acts.
-    pub chosen: Option<usize>,
-    /// `(policy index, value)` in library order (only the subset, if given).
-    pub values: Vec<(usize, f64)>,
-}
-
 impl Library {
+    /// The library's `name`.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The library's `description` (may be empty).
+    pub fn description(&self) -> &str {
+        &self.description
+    }
+
+    /// State labels, in state order.
+    pub fn states(&self) -> &[String] {
+        &self.states
+    }
+
+    /// Action names, in action order.
+    pub fn actions(&self) -> &[String] {
+        &self.actions
+    }
+
+    /// The policies, in library order.
+    pub fn policies(&self) -> &[Policy] {
+        &self.policies
+    }
+
+    /// The γ grid, strictly increasing in (0, 1).
+    pub fn gammas(&self) -> &[f64] {
+        &self.gammas
+    }
+
+    /// The Laplace samples, `[policy][state][γ]` flattened.
+    pub fn values(&self) -> &Numbers {
+        &self.values
+    }
+
+    /// The exact timelines, `[policy][state][τ − 1]` flattened; `None` for a
+    /// Laplace-only library.
+    pub fn timelines(&self) -> Option<&Numbers> {
+        self.timelines.as_ref()
+    }
+
+    /// The model, if the file has one.
+    pub fn model(&self) -> Option<&Model> {
+        self.model.as_ref()
+    }
+
+    /// `defaults.k`: the order of requests that give none.
+    pub fn default_k(&self) -> Order {
+        self.default_k
+    }
+
+    /// Timeline range H: the exact timelines' horizon, or `defaults.horizon`.
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+
+    /// `defaults.precision`: the relative precision ε of `values` that a
+    /// Laplace-only library states (`|V̂ − V| ≤ ε·M`); `None` assumes
+    /// [`crate::maths::inversion::DEFAULT_PRECISION`].
+    pub fn precision(&self) -> Option<f64> {
+        self.precision
+    }
+
     /// Number of states.
     pub fn n_states(&self) -> usize {
         self.states.len()
@@ -186,14 +267,7 @@ impl Library {
     /// # Errors
     /// A precision outside (0, 1).
     pub fn with_precision(mut self, precision: Option<f64>) -> Result<Library, InputError> {
-        if let Some(p) = precision {
-            if !(p > 0.0 && p < 1.0) {
-                return Err(InputError::new(
-                    "defaults.precision",
-                    format!("must be in (0, 1), got {p}"),
-                ));
-            }
-        }
+        check_precision(precision)?;
         self.precision = precision;
         if !self.is_exact() {
             self.laplace = Some(Arc::new(Laplace::new(
@@ -205,6 +279,17 @@ impl Library {
         Ok(self)
     }
 
+    /// The same library with `defaults.k` set to `k`.
+    ///
+    /// # Errors
+    /// A `k` the library does not answer (see [`Library::check_order`]).
+    pub fn with_default_k(mut self, k: Order) -> Result<Library, InputError> {
+        self.check_order(k)
+            .map_err(|e| InputError::new("defaults.k", e.message))?;
+        self.default_k = k;
+        Ok(self)
+    }
+
     /// Loads and validates a library file. The encoding is chosen by the
     /// extension: `.safetensors`, else JSON.
     ///
@@ -213,30 +298,44 @@ impl Library {
     pub fn load(path: &Path) -> Result<Library, LibraryError> {
         let source = path.display().to_string();
         if is_safetensors(path) {
-            return Library::from_safetensors_file(path, &source);
+            return safetensors::read_file(path, &source);
         }
-        let bytes = std::fs::read(path).map_err(|e| LibraryError {
-            source: source.clone(),
-            problem: format!("cannot read: {e}"),
-        })?;
-        if is_safetensors(path) {
-            Library::from_safetensors_slice(&bytes, &source)
-        } else {
-            Library::from_json_slice(&bytes, &source)
-        }
+        let bytes = std::fs::read(path)
+            .map_err(|e| LibraryError::new(&source, format!("cannot read: {e}")))?;
+        Library::from_json_slice(&bytes, &source)
+    }
+
+    /// Parses and validates a library from safetensors bytes; `source` names
+    /// it in errors.
+    ///
+    /// # Errors
+    /// The source's name and the first problem.
+    pub fn from_safetensors_slice(bytes: &[u8], source: &str) -> Result<Library, LibraryError> {
+        safetensors::read_slice(bytes, source)
     }
 
     /// Writes the library in the encoding `path`'s extension names
-    /// (`.safetensors`, else JSON) to `w`.
+    /// (`.safetensors`, else JSON) to `path`.
     ///
     /// # Errors
-    /// Those of the writer.
-    pub fn write_for_path<W: Write>(&self, path: &Path, w: W) -> std::io::Result<()> {
+    /// Those of creating or writing the file.
+    pub fn save(&self, path: &Path) -> std::io::Result<()> {
         if is_safetensors(path) {
-            self.write_safetensors(w)
-        } else {
-            self.write_json(w)
+            return safetensors::write_file(self, path);
         }
+        let file = std::fs::File::create(path)?;
+        let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+        self.write_json(&mut w)?;
+        w.flush()
+    }
+
+    /// The library as safetensors bytes (values and timelines in their
+    /// stored precision).
+    ///
+    /// # Errors
+    /// A library the safetensors writer refuses (it has none today).
+    pub fn to_safetensors(&self) -> std::io::Result<Vec<u8>> {
+        safetensors::write_bytes(self)
     }
 
     /// Parses and validates a library from JSON bytes; `source` names it in errors.
@@ -244,10 +343,7 @@ impl Library {
     /// # Errors
     /// The source's name and the first problem.
     pub fn from_json_slice(bytes: &[u8], source: &str) -> Result<Library, LibraryError> {
-        let fail = |problem: String| LibraryError {
-            source: source.to_string(),
-            problem,
-        };
+        let fail = |problem: String| LibraryError::new(source, problem);
         let mut de = serde_json::Deserializer::from_slice(bytes);
         let raw: file::RawLibrary = serde_path_to_error::deserialize(&mut de).map_err(|e| {
             let path = e.path().to_string();
@@ -260,22 +356,56 @@ impl Library {
         })?;
         de.end()
             .map_err(|e| fail(format!("not a valid library document: {e}")))?;
-        Library::from_raw(raw).map_err(|e| fail(e.to_string()))
+        raw.into_library().map_err(|e| fail(e.to_string()))
     }
 
-    fn from_raw(raw: file::RawLibrary) -> Result<Library, InputError> {
-        if raw.format != FORMAT {
-            return Err(InputError::new(
-                "format",
-                format!("must be {FORMAT:?}, got {:?}", raw.format),
-            ));
+    /// Assembles a library from parts, validating it exactly as a file is.
+    ///
+    /// # Errors
+    /// The first problem, as for a file, with the JSON path of the field.
+    pub fn from_parts(parts: Parts) -> Result<Library, InputError> {
+        let finite = [
+            ("values", Some(&parts.values)),
+            ("timelines.g", parts.timelines.as_ref()),
+        ];
+        for (field, numbers) in finite {
+            if numbers.is_some_and(|n| !n.all_finite()) {
+                return Err(InputError::new(field, "numbers must be finite"));
+            }
         }
-        let n = raw.states.len();
+        let n_actions = parts.actions.len();
+        for (i, p) in parts.policies.iter().enumerate() {
+            for (s, a) in p.actions.iter().enumerate() {
+                check_action(a, n_actions, &format!("policies[{i}].actions[{s}]"))?;
+            }
+        }
+        Library::from_checked_parts(parts)
+    }
+
+    /// [`Library::from_parts`] for parts whose numbers are known finite and
+    /// whose actions are known in range (the file readers check both as they
+    /// read).
+    fn from_checked_parts(parts: Parts) -> Result<Library, InputError> {
+        let Parts {
+            name,
+            description,
+            states,
+            actions,
+            policies,
+            gammas,
+            values,
+            timelines,
+            model,
+            default_k,
+            horizon,
+            precision,
+        } = parts;
+        let n = states.len();
         if n == 0 {
             return Err(InputError::new("states", "must list at least one state"));
         }
         let mut state_index = HashMap::with_capacity(n);
-        for (i, label) in raw.states.iter().enumerate() {
+        for (i, label) in states.iter().enumerate() {
             if state_index.insert(label.clone(), i).is_some() {
                 return Err(InputError::new(
                     format!("states[{i}]"),
@@ -283,105 +413,85 @@ impl Library {
                 ));
             }
         }
-        let n_actions = raw.actions.len();
-        if n_actions == 0 {
+        if actions.is_empty() {
             return Err(InputError::new("actions", "must list at least one action"));
         }
-        for (i, a) in raw.actions.iter().enumerate() {
-            if raw.actions[..i].contains(a) {
+        for (i, a) in actions.iter().enumerate() {
+            if actions[..i].contains(a) {
                 return Err(InputError::new(
                     format!("actions[{i}]"),
                     format!("duplicate action name {a:?}"),
                 ));
             }
         }
-        if raw.policies.is_empty() {
+        if policies.is_empty() {
             return Err(InputError::new("policies", "must list at least one policy"));
         }
-        let mut policies = Vec::with_capacity(raw.policies.len());
-        for (i, rp) in raw.policies.into_iter().enumerate() {
-            if policies.iter().any(|p: &Policy| p.name == rp.name) {
+        for (i, pol) in policies.iter().enumerate() {
+            if policies[..i].iter().any(|q| q.name == pol.name) {
                 return Err(InputError::new(
                     format!("policies[{i}].name"),
-                    format!("duplicate policy name {:?}", rp.name),
+                    format!("duplicate policy name {:?}", pol.name),
                 ));
             }
-            if rp.actions.len() != n {
+            if pol.actions.len() != n {
                 return Err(InputError::new(
                     format!("policies[{i}].actions"),
                     format!(
                         "has {} entries, expected one per state ({n})",
-                        rp.actions.len()
+                        pol.actions.len()
                     ),
                 ));
             }
-            let actions = rp
-                .actions
-                .iter()
-                .enumerate()
-                .map(|(s, v)| parse_action(v, n_actions, &format!("policies[{i}].actions[{s}]")))
-                .collect::<Result<Vec<_>, _>>()?;
-            policies.push(Policy {
-                name: rp.name,
-                actions,
-            });
         }
-        let p = policies.len();
-        let m = raw.gammas.len();
+        let (p, m) = (policies.len(), gammas.len());
         if m == 0 {
             return Err(InputError::new(
                 "gammas",
                 "must list at least one discount factor",
             ));
         }
-        for (j, &g) in raw.gammas.iter().enumerate() {
+        for (j, &g) in gammas.iter().enumerate() {
             if !(g > 0.0 && g < 1.0) {
                 return Err(InputError::new(
                     format!("gammas[{j}]"),
                     format!("must be in (0, 1), got {g}"),
                 ));
             }
-            if j > 0 && g <= raw.gammas[j - 1] {
+            if j > 0 && g <= gammas[j - 1] {
                 return Err(InputError::new(
                     format!("gammas[{j}]"),
                     "discount factors must be strictly increasing",
                 ));
             }
         }
-        check_shape("values", &raw.values, [p, n, m], "[policy][state][gamma]")?;
-        let timelines = match raw.timelines {
-            None => None,
-            Some(t) => {
-                if t.horizon == 0 || t.horizon > MAX_HORIZON {
-                    return Err(InputError::new(
-                        "timelines.horizon",
-                        format!("must be in 1..={MAX_HORIZON}, got {}", t.horizon),
-                    ));
-                }
-                check_shape(
-                    "timelines.g",
-                    &t.g,
-                    [p, n, t.horizon],
-                    "[policy][state][tau]",
-                )?;
-                Some(Timelines {
-                    horizon: t.horizon,
-                    g: t.g.data,
-                })
-            }
-        };
-        let model = match raw.model {
+        if horizon == 0 || horizon > MAX_HORIZON {
+            let field = if timelines.is_some() {
+                "timelines.horizon"
+            } else {
+                "defaults.horizon"
+            };
+            return Err(InputError::new(
+                field,
+                format!("must be in 1..={MAX_HORIZON}, got {horizon}"),
+            ));
+        }
+        check_len("values", &values, [p, n, m], "[policy][state][gamma]")?;
+        if let Some(t) = &timelines {
+            check_len("timelines.g", t, [p, n, horizon], "[policy][state][tau]")?;
+        }
+        let model = match model {
             None => None,
             Some(document) => {
                 let mdp = Mdp::from_json(&document)
                     .map_err(|e| InputError::new(join_path("model", &e.path), e.message))?;
-                if mdp.states != raw.states {
+                if mdp.states != states {
                     return Err(InputError::new(
                         "model",
                         "the model's states differ from the library's states (labels and order must match)",
                     ));
                 }
-                if mdp.actions != raw.actions {
+                if mdp.actions != actions {
                     return Err(InputError::new(
                         "model",
                         "the model's actions differ from the library's actions",
@@ -391,122 +501,35 @@ impl Library {
                 Some(Model { document, mdp })
             }
         };
-        let defaults = raw.defaults.unwrap_or(file::RawDefaults {
-            k: None,
-            horizon: None,
-            precision: None,
-        });
-        let default_k = match &defaults.k {
-            None => DEFAULT_K,
-            Some(v) => Order::from_json(v, "defaults.k")?,
-        };
-        let horizon = match (&timelines, defaults.horizon) {
-            (Some(t), Some(h)) if h != t.horizon => {
-                return Err(InputError::new(
-                    "defaults.horizon",
-                    format!("is {h} but the timelines hold {} steps", t.horizon),
-                ))
-            }
-            (Some(t), _) => t.horizon,
-            (None, Some(h)) if h == 0 || h > MAX_HORIZON => {
-                return Err(InputError::new(
-                    "defaults.horizon",
-                    format!("must be in 1..={MAX_HORIZON}, got {h}"),
-                ))
-            }
-            (None, h) => h.unwrap_or(DEFAULT_LAPLACE_HORIZON),
-        };
         if timelines.is_none() && default_k == Order::Exact {
             return Err(InputError::new(
                 "defaults.k",
                 "\"exact\" needs exact timelines; this library is Laplace-only",
             ));
         }
-        if let Some(p) = defaults.precision {
-            if !(p > 0.0 && p < 1.0) {
-                return Err(InputError::new(
-                    "defaults.precision",
-                    format!("must be in (0, 1), got {p}"),
-                ));
-            }
-        }
+        check_precision(precision)?;
         let laplace = match timelines {
             Some(_) => None,
-            None => Some(Arc::new(
-                Laplace::new(&raw.gammas, horizon, defaults.precision)
-                    .map_err(|e| InputError::new(e.path, e.message))?,
-            )),
+            None => Some(Arc::new(Laplace::new(&gammas, horizon, precision)?)),
         };
+        // A default k above a Laplace-only library's max_k is kept: requests
+        // that rely on it are refused with the library's max_k in the detail.
         Ok(Library {
-            name: raw.name.unwrap_or_default(),
-            description: raw.description.unwrap_or_default(),
-            states: raw.states,
-            actions: raw.actions,
+            name,
+            description,
+            states,
+            actions,
             policies,
-            gammas: raw.gammas,
-            values: raw.values.data,
+            gammas,
+            values,
             timelines,
             model,
             default_k,
             horizon,
-            precision: defaults.precision,
+            precision,
             state_index,
             laplace,
         })
-    }
-
-    /// Assembles a library from parts, validating it exactly as a file is.
-    ///
-    /// # Errors
-    /// The first problem, as for a file.
-    #[allow(clippy::too_many_arguments)]
-    pub fn from_parts(
-        name: String,
-        description: String,
-        states: Vec<String>,
-        actions: Vec<String>,
-        policies: Vec<Policy>,
-        gammas: Vec<f64>,
-        values: Vec<f64>,
-        timelines: Option<Timelines>,
-        model: Option<Value>,
-        default_k: Order,
-        horizon: usize,
-    ) -> Result<Library, InputError> {
-        let (p, n, m) = (policies.len(), states.len(), gammas.len());
-        let raw = file::RawLibrary {
-            format: FORMAT.to_string(),
-            name: Some(name),
-            description: Some(description),
-            actions,
-            policies: policies
-                .iter()
-                .map(|p| file::RawPolicy {
-                    name: p.name.clone(),
-                    actions: p.actions.iter().map(action_json).collect(),
-                })
-                .collect(),
-            values: Flat3 {
-                dims: [p, n, m],
-                data: values,
-            },
-            timelines: timelines.map(|t| file::RawTimelines {
-                horizon: t.horizon,
-                g: Flat3 {
-                    dims: [p, n, t.horizon],
-                    data: t.g,
-                },
-            }),
-            states,
-            gammas,
-            model,
-            defaults: Some(file::RawDefaults {
-                k: Some(default_k.to_json()),
-                horizon: Some(horizon),
-                precision: None,
-            }),
-        };
-        Library::from_raw(raw)
     }
 
     /// Writes the library as `fechner.library/v1` JSON.
@@ -524,6 +547,18 @@ impl Library {
             Ok(lib) => lib,
             // The file is checked by a test; reaching this is a build defect.
             Err(e) => panic!("the built-in reference library is invalid: {e}"),
+        }
+    }
+
+    /// How to name a state in an error: a label such as `"0,0"` or an index
+    /// below n.
+    pub fn state_hint(&self) -> String {
+        match self.states.first() {
+            Some(first) => format!(
+                "give a label such as {first:?} or an index below {}",
+                self.n_states()
+            ),
+            None => "this library has no states".to_string(),
         }
     }
 
@@ -574,7 +609,7 @@ impl Library {
                 "k",
                 "\"exact\" needs exact timelines; this library is Laplace-only: give an integer k",
             )),
-            Order::Post(k) if k > self.max_k() => Err(InputError::new(
+            Order::Post(k) if k.get() > self.max_k() => Err(InputError::new(
                 "k",
                 if self.is_exact() {
                     format!("k = {k} is above this library's max_k = {}", self.max_k())
@@ -606,8 +641,17 @@ impl Library {
         self.check_order(k)?;
         let f = crate::maths::weights::weights(discount, k, self.horizon);
         match (&self.laplace, k) {
-            (Some(l), Order::Post(k)) => Ok(l.inverter.fit(k, &f)),
+            (Some(l), Order::Post(k)) => Ok(l.inverter.fit(k.get(), &f)),
             _ => Ok(f),
+        }
+    }
+
+    /// The row a value of `policy` at `state` is read from: its exact
+    /// timeline, or for a Laplace-only library its Laplace samples.
+    pub fn row(&self, state: usize, policy: usize) -> Row<'_> {
+        match self.exact_timeline(state, policy) {
+            Some(g) => g,
+            None => self.samples(state, policy),
         }
     }
 
@@ -615,73 +659,13 @@ impl Library {
     /// Weights shorter than the row count as 0 past their end (so trailing
     /// zeros may be dropped).
     pub fn value(&self, state: usize, policy: usize, weights: &[f64]) -> f64 {
-        let row = match self.exact_timeline(state, policy) {
-            Some(g) => g,
-            None => self.samples(state, policy),
-        };
-        dot(row, weights)
+        self.row(state, policy).dot(weights)
     }
 
     /// The Laplace samples `V_γj`, j = 1..m, of `policy` at `state`.
-    pub fn samples(&self, state: usize, policy: usize) -> &[f64] {
+    pub fn samples(&self, state: usize, policy: usize) -> Row<'_> {
         let m = self.gammas.len();
-        let start = (policy * self.n_states() + state) * m;
-        self.values.get(start..start + m).unwrap_or(&[])
-    }
-
-    /// The decision at `state` with weights from [`Library::weights`] for
-    /// `k`, over `subset` (policy indices, in library order) or all policies.
-    pub fn decide(
-        &self,
-        state: usize,
-        k: Order,
-        weights: &[f64],
-        subset: Option<&[usize]>,
-    ) -> Decision {
-        let mut d = Decision {
-            state,
-            k,
-            chosen: None,
-            values: Vec::with_capacity(subset.map_or(self.policies.len(), <[usize]>::len)),
-        };
-        self.decide_into(state, k, weights, subset, &mut d);
-        d
-    }
-
-    /// [`Library::decide`] into `out`, reusing its `values` buffer (a batch
-    /// answers every item with one).
-    pub fn decide_into(
-        &self,
-        state: usize,
-        k: Order,
-        weights: &[f64],
-        subset: Option<&[usize]>,
-        out: &mut Decision,
-    ) {
-        out.state = state;
-        out.k = k;
-        out.values.clear();
-        match subset {
-            Some(s) => out
-                .values
-                .extend(s.iter().map(|&p| (p, self.value(state, p, weights)))),
-            None => out
-                .values
-                .extend((0..self.policies.len()).map(|p| (p, self.value(state, p, weights)))),
-        }
-        let acting = out
-            .values
-            .iter()
-            .copied()
-            .filter(|&(p, _)| self.policies[p].actions[state].acts());
-        out.chosen = crate::maths::argmax_with_ties(acting);
-    }
-
-    /// The decision as the JSON object of contract §7.
-    pub fn decision_json(&self, d: &Decision) -> Value {
-        let mut bytes = Vec::with_capacity(256);
-        DecisionView::new(self, d, None).write_json(&mut bytes);
-        serde_json::from_slice(&bytes).unwrap_or(Value::Null)
+        self.values.row((policy * self.n_states() + state) * m, m)
     }
 
     /// Post-k timeline `g̃_k(τ*)` of `policy` at `state`, at each `tau_star`:
@@ -694,24 +678,22 @@ impl Library {
         &self,
         state: usize,
         policy: usize,
-        k: u32,
+        k: PostK,
         tau_star: &[f64],
     ) -> Result<Vec<f64>, InputError> {
         self.check_order(Order::Post(k))?;
         if let Some(g) = self.exact_timeline(state, policy) {
+            let g = g.to_vec();
             return Ok(tau_star
                 .iter()
-                .map(|&t| crate::maths::weights::post_timeline(k, g, t))
+                .map(|&t| crate::maths::weights::post_timeline(k.get(), &g, t))
                 .collect());
         }
         let v = self.samples(state, policy);
         Ok(match &self.laplace {
             Some(l) => tau_star
                 .iter()
-                .map(|&t| {
-                    let c = l.inverter.fit_timeline(k, t);
-                    c.iter().zip(v).map(|(c, v)| c * v).sum()
-                })
+                .map(|&t| v.dot(&l.inverter.fit_timeline(k.get(), t)))
                 .collect(),
             None => vec![0.0; tau_star.len()],
         })
@@ -719,58 +701,20 @@ impl Library {
 
     /// The exact timeline `g(τ)`, τ = 1..=H, of `policy` at `state`; `None` for
     /// a Laplace-only library.
-    pub fn exact_timeline(&self, state: usize, policy: usize) -> Option<&[f64]> {
+    pub fn exact_timeline(&self, state: usize, policy: usize) -> Option<Row<'_>> {
         let t = self.timelines.as_ref()?;
-        let n = self.n_states();
-        let h = t.horizon;
-        let start = (policy * n + state) * h;
-        t.g.get(start..start + h)
+        let h = self.horizon;
+        Some(t.row((policy * self.n_states() + state) * h, h))
     }
 }
 
-/// `Σ a_i b_i` over the common length, in four interleaved partial sums so
-/// that the compiler can keep them in vector registers (a plain `sum()` is one
-/// dependent chain of additions). Term i always goes to partial sum i mod 4,
-/// so trailing zero weights change no bit of the result: the server's
-/// trimmed weights and `fechner decide`'s full ones give the same value.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for i in 0..4 {
-            acc[i] += x[i] * y[i];
-        }
-    }
-    for (i, (x, y)) in ra.iter().zip(rb).enumerate() {
-        acc[i] += x * y;
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
-}
-
-#[cfg(test)]
-mod dot_tests {
-    use super::dot;
-
-    /// Trailing zero weights leave every bit of the value as it was.
-    #[test]
-    fn trailing_zeros_change_nothing() {
-        let g: Vec<f64> = (0..37).map(|i| 1.0 / f64::from(i + 3)).collect();
-        let w: Vec<f64> = (0..37)
-            .map(|i| {
-                if i < 22 {
-                    0.1 * f64::from(i) + 0.37
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        let full = dot(&g, &w);
-        for len in 22..=37 {
-            assert_eq!(dot(&g, &w[..len]).to_bits(), full.to_bits(), "len {len}");
-        }
+fn check_precision(precision: Option<f64>) -> Result<(), InputError> {
+    match precision {
+        Some(p) if !(p > 0.0 && p < 1.0) => Err(InputError::new(
+            "defaults.precision",
+            format!("must be in (0, 1), got {p}"),
+        )),
+        _ => Ok(()),
     }
 }
 
@@ -840,17 +784,17 @@ impl Library {
             "values",
             &Nested {
                 dims: &[p, n, m],
-                data: &self.values,
+                data: self.values.as_row(),
             },
         )?;
         if let Some(t) = &self.timelines {
             map.serialize_entry(
                 "timelines",
                 &TimelinesOut {
-                    horizon: t.horizon,
+                    horizon: self.horizon,
                     g: Nested {
-                        dims: &[p, n, t.horizon],
-                        data: &t.g,
+                        dims: &[p, n, self.horizon],
+                        data: t.as_row(),
                     },
                 },
             )?;
@@ -922,22 +866,40 @@ fn check_policies_fit_model(policies: &[Policy], mdp: &Mdp) -> Result<(), InputE
     Ok(())
 }
 
-fn check_shape(
+fn check_len(
     field: &str,
-    array: &Flat3,
-    expected: [usize; 3],
+    numbers: &Numbers,
+    dims: [usize; 3],
     layout: &str,
 ) -> Result<(), InputError> {
-    if array.dims != expected {
+    let expected = dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+    if expected != Some(numbers.len()) {
         return Err(InputError::new(
             field,
             format!(
-                "has shape {:?}, expected {:?} ({layout})",
-                array.dims, expected
+                "holds {} numbers, expected {dims:?} ({layout})",
+                numbers.len()
             ),
         ));
     }
     Ok(())
+}
+
+/// Checks a policy's action at one state against the number of actions.
+fn check_action(a: &Action, n_actions: usize, path: &str) -> Result<(), InputError> {
+    let in_range = match a {
+        Action::None => true,
+        Action::Det(i) => *i < n_actions,
+        Action::Stochastic(d) => d.iter().all(|&(i, _)| i < n_actions),
+    };
+    if in_range {
+        Ok(())
+    } else {
+        Err(InputError::new(
+            path,
+            format!("action index out of range 0..{n_actions}"),
+        ))
+    }
 }
 
 /// A policy's action in one state as stored in a library file.
@@ -955,6 +917,8 @@ fn action_json(a: &Action) -> Value {
     }
 }
 
+/// A policy's action in one state from a library file: `null`, an index, or
+/// `{"index": probability}`.
 fn parse_action(v: &Value, n_actions: usize, path: &str) -> Result<Action, InputError> {
     let index = |v: &Value, path: &str| -> Result<usize, InputError> {
         v.as_u64()
@@ -997,24 +961,28 @@ fn parse_action(v: &Value, n_actions: usize, path: &str) -> Result<Action, Input
                     dist.push((a, p));
                 }
             }
-            let total: f64 = dist.iter().map(|&(_, p)| p).sum();
-            if (total - 1.0).abs() > PROBABILITY_SUM_TOLERANCE {
-                return Err(InputError::new(
-                    path,
-                    format!(
-                        "probabilities sum to {total}, not 1 (within {PROBABILITY_SUM_TOLERANCE})"
-                    ),
-                ));
-            }
-            dist.sort_by_key(|&(a, _)| a);
-            Ok(match dist.as_slice() {
-                [(a, _)] => Action::Det(*a),
-                _ => Action::Stochastic(dist),
-            })
+            distribution(dist, path)
         }
         _ => Err(InputError::new(
             path,
             "must be null, an action index, or an object {\"index\": probability}",
         )),
     }
+}
+
+/// A distribution over distinct actions whose probabilities sum to 1, as an
+/// [`Action`]: one action left is deterministic.
+fn distribution(mut dist: Vec<(usize, f64)>, path: &str) -> Result<Action, InputError> {
+    let total: f64 = dist.iter().map(|&(_, p)| p).sum();
+    if (total - 1.0).abs() > PROBABILITY_SUM_TOLERANCE {
+        return Err(InputError::new(
+            path,
+            format!("probabilities sum to {total}, not 1 (within {PROBABILITY_SUM_TOLERANCE})"),
+        ));
+    }
+    dist.sort_by_key(|&(a, _)| a);
+    Ok(match dist.as_slice() {
+        [(a, _)] => Action::Det(*a),
+        _ => Action::Stochastic(dist),
+    })
 }

@@ -20,13 +20,69 @@ pub const MAX_PIECEWISE_POINTS: usize = 256;
 pub const MAX_PEAK: f64 = 1e300;
 
 /// The Post order of the inversion: an integer `k` in `1..=MAX_K`, or the
-/// undistorted limit `"exact"` (U ≡ 1).
+/// undistorted limit `"exact"` (U ≡ 1). Valid by construction: a
+/// [`PostK`] is always in range.
+///
+/// # Examples
+///
+/// ```
+/// use fechner::maths::discount::Order;
+///
+/// let k = Order::post(30).expect("30 is in 1..=1000");
+/// assert_eq!(k.to_string(), "30");
+/// assert_eq!(Order::parse("exact").map(Order::post_k), Ok(None));
+/// assert!(Order::post(0).is_err());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Order {
     /// Post-k with this k.
-    Post(u32),
+    Post(PostK),
     /// `k = "exact"`: values on the undistorted timeline.
     Exact,
+}
+
+/// A Post order `k` in `1..=MAX_K`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct PostK(u32);
+
+impl PostK {
+    /// `k` if it is in `1..=MAX_K`.
+    ///
+    /// # Errors
+    /// `k = 0` or `k > MAX_K`, at path `k`.
+    pub fn new(k: u32) -> Result<PostK, InputError> {
+        if (1..=MAX_K).contains(&k) {
+            Ok(PostK(k))
+        } else {
+            Err(InputError::new(
+                "k",
+                format!("must be an integer from 1 to {MAX_K} or \"exact\", got {k}"),
+            ))
+        }
+    }
+
+    /// `min(k, MAX_K)`, and 1 for 0: for orders computed rather than read
+    /// (a library's largest answered k, a default lowered to it, a constant).
+    pub const fn saturating(k: u32) -> PostK {
+        if k == 0 {
+            PostK(1)
+        } else if k > MAX_K {
+            PostK(MAX_K)
+        } else {
+            PostK(k)
+        }
+    }
+
+    /// The order as a number.
+    pub fn get(self) -> u32 {
+        self.0
+    }
+}
+
+impl std::fmt::Display for PostK {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)
+    }
 }
 
 /// A discount function `f(τ*) ≥ 0` of contract §3, valid by construction.
@@ -212,7 +268,7 @@ impl Order {
             Value::Number(n) => {
                 let x = n.as_f64().ok_or_else(wrong)?;
                 if x.fract() == 0.0 && (1.0..=f64::from(MAX_K)).contains(&x) {
-                    Ok(Order::Post(x as u32))
+                    Ok(Order::Post(PostK(x as u32)))
                 } else {
                     Err(wrong())
                 }
@@ -232,7 +288,7 @@ impl Order {
             return Ok(Order::Exact);
         }
         match t.parse::<u64>() {
-            Ok(k) if (1..=u64::from(MAX_K)).contains(&k) => Ok(Order::Post(k as u32)),
+            Ok(k) if (1..=u64::from(MAX_K)).contains(&k) => Ok(Order::Post(PostK(k as u32))),
             _ => Err(InputError::new(
                 "k",
                 format!("must be an integer from 1 to {MAX_K} or \"exact\", got {t:?}"),
@@ -240,10 +296,26 @@ impl Order {
         }
     }
 
+    /// Post-k with this `k`.
+    ///
+    /// # Errors
+    /// `k` outside `1..=MAX_K`, at path `k`.
+    pub fn post(k: u32) -> Result<Order, InputError> {
+        PostK::new(k).map(Order::Post)
+    }
+
+    /// `k` for Post-k, `None` for `"exact"`.
+    pub fn post_k(self) -> Option<u32> {
+        match self {
+            Order::Post(k) => Some(k.get()),
+            Order::Exact => None,
+        }
+    }
+
     /// `k` as JSON: a number, or `"exact"`.
     pub fn to_json(&self) -> Value {
         match self {
-            Order::Post(k) => Value::from(*k),
+            Order::Post(k) => Value::from(k.get()),
             Order::Exact => Value::from("exact"),
         }
     }

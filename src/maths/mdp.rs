@@ -2,6 +2,7 @@
 //! form, parsed from JSON into one validated model.
 
 use super::policy::{Action, Policy};
+use super::rng::SplitMix64;
 use super::{index_path, json_kind, InputError};
 use serde_json::{Map, Value};
 use std::collections::HashMap;
@@ -127,6 +128,29 @@ impl Mdp {
     /// Number of states.
     pub fn n_states(&self) -> usize {
         self.states.len()
+    }
+
+    /// One step from `s` under a policy's `action` there: the action drawn
+    /// (for a stochastic policy), then the outcome drawn, both from `rng`.
+    /// `None` where the policy takes no action, the action is not available
+    /// at `s`, or nothing has positive probability.
+    ///
+    /// The one sampler of learning episodes and rollouts, so that a seed
+    /// means the same run in both.
+    pub fn sample_step(
+        &self,
+        s: usize,
+        action: &Action,
+        rng: &mut SplitMix64,
+    ) -> Option<(usize, Outcome)> {
+        let a = match action {
+            Action::None => return None,
+            Action::Det(a) => *a,
+            Action::Stochastic(dist) => dist.get(rng.pick(dist.iter().map(|&(_, p)| p))?)?.0,
+        };
+        let outcomes = self.transitions.get(s)?.get(a)?.as_ref()?;
+        let o = outcomes.get(rng.pick(outcomes.iter().map(|o| o.prob))?)?;
+        Some((a, *o))
     }
 }
 

@@ -1,10 +1,22 @@
 //! The mathematics of the method: pure functions and validated types, no I/O.
+//!
+//! - [`special`]: log-gamma, Poisson tails, the exponential integral.
+//! - [`discount`]: discount specs (reference §3), validated and shiftable; the Post order.
+//! - [`weights`]: Post-k weights `F_k(τ) = E[f(τ/U)]`, `U ~ Gamma(k, k)`.
+//! - [`mdp`]: MDPs, gridworld and general form, parsed and validated; the step sampler.
+//! - [`policy`]: policies (`goals`, `optimal:γ,…`, `explicit`).
+//! - [`evaluate`]: exact timelines `g(τ)` and Laplace samples `V_γ`.
+//! - [`inversion`]: values and timelines from Laplace samples alone (fit, online Post).
+//! - [`rows`]: rows of `f32` or `f64` numbers and their dot products with weights.
+//! - [`rng`]: the seeded generator of rollouts, learning and noise.
 
 pub mod discount;
 pub mod evaluate;
 pub mod inversion;
 pub mod mdp;
 pub mod policy;
+pub mod rng;
+pub mod rows;
 pub mod special;
 pub mod weights;
 

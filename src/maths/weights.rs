@@ -47,9 +47,8 @@ pub fn weights(d: &Discount, k: Order, horizon: usize) -> Vec<f64> {
 
 /// Fills `out[τ − 1] = F(τ)` for `τ = 1..=out.len()`.
 ///
-/// `Order::Post(0)` is read as `Post(1)`; any spec, including shifted ones
-/// (negative window ends or piecewise points), gives finite values in
-/// `[0, max f]` up to rounding.
+/// Any spec, including shifted ones (negative window ends or piecewise
+/// points), gives finite values in `[0, max f]` up to rounding.
 pub fn weights_into(d: &Discount, k: Order, out: &mut [f64]) {
     match k {
         Order::Exact => {
@@ -57,7 +56,7 @@ pub fn weights_into(d: &Discount, k: Order, out: &mut [f64]) {
                 *o = exact_value(d, (i + 1) as f64);
             }
         }
-        Order::Post(k) => post_into(d, k.max(1), out),
+        Order::Post(k) => post_into(d, k.get(), out),
     }
 }
 

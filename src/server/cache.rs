@@ -139,7 +139,8 @@ impl WeightCache {
     }
 
     fn evict(&self) {
-        let mut rng = super::rng::SplitMix64::new(self.evictions.fetch_add(1, Ordering::Relaxed));
+        let mut rng =
+            crate::maths::rng::SplitMix64::new(self.evictions.fetch_add(1, Ordering::Relaxed));
         self.map.retain(|_, _| rng.next_u64() & 1 == 0);
     }
 
@@ -176,7 +177,7 @@ mod tests {
     fn key(steps: f64) -> WeightKey {
         WeightKey {
             library: 1,
-            k: Order::Post(30),
+            k: crate::library::DEFAULT_K,
             discount: Discount::Horizon {
                 steps,
                 deadline: None,

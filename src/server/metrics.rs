@@ -1,17 +1,12 @@
-//! Counters for `GET /metrics` (Prometheus text format 0.0.4), kept with
-//! atomics and rendered by hand.
+//! The service's counters, and their Prometheus text (format 0.0.4) for
+//! `GET /metrics`.
 
-use super::error::ErrorKind;
-use super::state::AppState;
-use axum::extract::{MatchedPath, Request, State};
-use axum::http::{header, HeaderValue};
-use axum::middleware::Next;
-use axum::response::{IntoResponse, Response};
+use super::cache::WeightCache;
+use super::registry::Registry;
 use dashmap::DashMap;
 use std::fmt::Write as _;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use std::sync::Mutex;
 
 /// Upper bounds of the latency histogram, in seconds.
 const LATENCY_BUCKETS: [f64; 12] = [
@@ -145,7 +140,9 @@ impl Metrics {
         self.reloads.last_failed.store(!ok, Ordering::Relaxed);
     }
 
-    fn record(&self, route: &str, status: u16, seconds: f64, error: Option<&'static str>) {
+    /// Counts one answered request: its route, status and latency, and its
+    /// error kind if it failed.
+    pub fn record(&self, route: &str, status: u16, seconds: f64, error: Option<&'static str>) {
         if !self.routes.contains_key(route) {
             self.routes.entry(route.to_string()).or_default();
         }
@@ -170,36 +167,6 @@ impl Metrics {
     }
 }
 
-/// The route a response came from, copied out of the request by a route layer.
-#[derive(Debug, Clone)]
-pub struct RouteLabel(pub MatchedPath);
-
-/// Route layer: tags the response with its route.
-pub async fn tag_route(req: Request, next: Next) -> Response {
-    let route = req.extensions().get::<MatchedPath>().cloned();
-    let mut resp = next.run(req).await;
-    if let Some(r) = route {
-        resp.extensions_mut().insert(RouteLabel(r));
-    }
-    resp
-}
-
-/// Outer layer: times every request and counts it by route and status.
-pub async fn track(State(state): State<AppState>, req: Request, next: Next) -> Response {
-    let start = Instant::now();
-    let resp = next.run(req).await;
-    let seconds = start.elapsed().as_secs_f64();
-    let route = resp
-        .extensions()
-        .get::<RouteLabel>()
-        .map_or(UNMATCHED, |r| r.0.as_str());
-    let error = resp.extensions().get::<ErrorKind>().map(|e| e.0);
-    state
-        .metrics()
-        .record(route, resp.status().as_u16(), seconds, error);
-    resp
-}
-
 fn escape(label: &str) -> String {
     label
         .replace('\\', "\\\\")
@@ -207,20 +174,14 @@ fn escape(label: &str) -> String {
         .replace('\n', "\\n")
 }
 
-/// `GET /metrics`.
-pub async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
-    let text = render(&state);
-    (
-        [(
-            header::CONTENT_TYPE,
-            HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
-        )],
-        text,
-    )
-}
-
-fn render(state: &AppState) -> String {
-    let m = state.metrics();
+/// Everything `GET /metrics` shows: these counters, and the registry's,
+/// the cache's and the episode table's.
+pub fn render(
+    m: &Metrics,
+    registry: &Registry,
+    cache: &WeightCache,
+    live_episodes: usize,
+) -> String {
     let mut out = String::with_capacity(4096);
     let mut routes: Vec<_> = m.routes.iter().map(|e| e.key().clone()).collect();
     routes.sort();
@@ -284,10 +245,9 @@ fn render(state: &AppState) -> String {
 
     let _ = writeln!(out, "# HELP fechner_decisions_total Decisions made, by library and chosen policy (\"\" where none acted).");
     let _ = writeln!(out, "# TYPE fechner_decisions_total counter");
-    let registry = state.registry();
     for lib in registry.libraries() {
-        let c = &lib.decisions;
-        let id = escape(&lib.id);
+        let c = lib.decisions();
+        let id = escape(lib.id());
         for (name, n) in c.policies.iter().zip(&c.chosen) {
             let _ = writeln!(
                 out,
@@ -303,7 +263,6 @@ fn render(state: &AppState) -> String {
         );
     }
 
-    let cache = state.cache();
     let _ = writeln!(
         out,
         "# HELP fechner_weight_cache_hits_total Weight vectors served from the cache."
@@ -328,7 +287,7 @@ fn render(state: &AppState) -> String {
         "# HELP fechner_live_episodes Episodes started and not yet ended."
     );
     let _ = writeln!(out, "# TYPE fechner_live_episodes gauge");
-    let _ = writeln!(out, "fechner_live_episodes {}", state.episodes().live());
+    let _ = writeln!(out, "fechner_live_episodes {live_episodes}");
 
     let _ = writeln!(out, "# HELP fechner_libraries Libraries in service.");
     let _ = writeln!(out, "# TYPE fechner_libraries gauge");
@@ -373,7 +332,3 @@ fn render(state: &AppState) -> String {
     }
     out
 }
-
-/// Shared decision counters, carried over a reload when a library keeps its
-/// id and policy names.
-pub type SharedCounters = Arc<DecisionCounters>;

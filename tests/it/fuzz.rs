@@ -13,7 +13,7 @@ use fechner::maths::discount::{Discount, Order};
 use fechner::maths::mdp::Mdp;
 use fechner::maths::policy::{default_spec, make_policies};
 use fechner::maths::weights::weights;
-use fechner::server::decide::DecideRequest;
+use fechner::server::DecideRequest;
 use fechner::server::{app, AppState, Config};
 use proptest::prelude::*;
 use proptest::test_runner::{
@@ -220,9 +220,9 @@ fn valid_specs() -> Vec<Value> {
 // ---- discount specs ----
 
 const ORDERS: &[Order] = &[
-    Order::Post(1),
-    Order::Post(7),
-    Order::Post(30),
+    crate::support::post(1),
+    crate::support::post(7),
+    crate::support::post(30),
     Order::Exact,
 ];
 
@@ -330,9 +330,9 @@ fn huge_spec_values_are_bounded() {
         let d = Discount::from_json(&v, "discount").expect("accepted");
         for shift in [0, 1, 15] {
             for k in [
-                Order::Post(1),
-                Order::Post(30),
-                Order::Post(1000),
+                crate::support::post(1),
+                crate::support::post(30),
+                crate::support::post(1000),
                 Order::Exact,
             ] {
                 let w = weights(&d.shifted(shift), k, 64);
@@ -541,10 +541,10 @@ fn mdp_loader_on_mutated_files() {
 fn accepted_library_holds(lib: &Library) -> Result<(), TestCaseError> {
     let d = Discount::from_json(&json!({"kind": "horizon", "steps": 5}), "discount")
         .map_err(|e| TestCaseError::fail(e.to_string()))?;
-    let k = lib.default_k;
+    let k = lib.default_k();
     if let Ok(w) = lib.weights(&d, k) {
         for s in 0..lib.n_states() {
-            let _ = lib.decide(s, k, &w, None);
+            let _ = crate::support::decide_at(lib, s, k, &w, None);
         }
     }
     Ok(())
@@ -602,11 +602,7 @@ fn safetensors_files() -> Vec<Vec<u8>> {
         crate::support::laplace_library(),
     ]
     .iter()
-    .map(|lib| {
-        let mut out = Vec::new();
-        lib.write_safetensors(&mut out).expect("write safetensors");
-        out
-    })
+    .map(|lib| lib.to_safetensors().expect("write safetensors"))
     .collect()
 }
 

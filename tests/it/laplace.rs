@@ -2,13 +2,15 @@
 //! forms of Post-k, libraries built from exact samples against the exact
 //! ones, the max_k refusals, irregular and extreme grids.
 
-use fechner::build::{build, BuildOptions};
-use fechner::fidelity::{fidelity, twin, FidelityOptions, SplitMix64};
+use crate::support::post;
 use fechner::library::Library;
-use fechner::maths::discount::{Discount, Order};
+use fechner::maths::discount::{Discount, Order, PostK};
 use fechner::maths::evaluate::default_gammas;
 use fechner::maths::inversion::{Inverter, DEFAULT_FIT, MAX_GRID, MIN_GRID};
+use fechner::maths::rng::SplitMix64;
 use fechner::maths::weights::{impulse_response, post_timeline, weights};
+use fechner::offline::build::{build, BuildOptions};
+use fechner::offline::fidelity::{fidelity, twin, FidelityOptions};
 use serde_json::Value;
 
 /// Largest error of a value, as a fraction of the reward mass, for exact
@@ -71,7 +73,7 @@ fn check_timeline(gammas: &[f64], horizon: usize, g: &[f64], ks: &[u32], what: &
     let mass: f64 = g.iter().map(|x| x.abs()).sum();
     for &k in ks {
         for d in specs() {
-            let f = weights(&d, Order::Post(k), horizon);
+            let f = weights(&d, post(k), horizon);
             let exact = dot(g, &f);
             let got = dot(&inv.fit(k, &f), &v);
             assert!(
@@ -200,19 +202,23 @@ fn library_api_serves_laplace_only() {
             steps,
             deadline: None,
         };
-        let we = exact.weights(&d, Order::Post(10)).unwrap();
-        let wl = lap.weights(&d, Order::Post(10)).unwrap();
-        assert_eq!(wl.len(), lap.gammas.len());
-        let de = exact.decide(start, Order::Post(10), &we, None);
-        let dl = lap.decide(start, Order::Post(10), &wl, None);
+        let we = exact.weights(&d, post(10)).unwrap();
+        let wl = lap.weights(&d, post(10)).unwrap();
+        assert_eq!(wl.len(), lap.gammas().len());
+        let de = crate::support::decide_at(&exact, start, post(10), &we, None);
+        let dl = crate::support::decide_at(&lap, start, post(10), &wl, None);
         assert_eq!(de.chosen, dl.chosen, "horizon {steps}");
         for ((_, a), (_, b)) in de.values.iter().zip(&dl.values) {
             assert!((a - b).abs() < 1e-4, "horizon {steps}: {a} vs {b}");
         }
     }
     let taus: Vec<f64> = (0..16).map(|i| 256f64.powf(i as f64 / 15.0)).collect();
-    let te = exact.post_timeline(start, 4, 10, &taus).unwrap();
-    let tl = lap.post_timeline(start, 4, 10, &taus).unwrap();
+    let te = exact
+        .post_timeline(start, 4, PostK::saturating(10), &taus)
+        .unwrap();
+    let tl = lap
+        .post_timeline(start, 4, PostK::saturating(10), &taus)
+        .unwrap();
     for (a, b) in te.iter().zip(&tl) {
         assert!((a - b).abs() < 1e-3, "{a} vs {b}");
     }
@@ -230,17 +236,19 @@ fn max_k_refusals() {
         steps: 20.0,
         deadline: None,
     };
-    assert!(lap.weights(&d, Order::Post(max_k)).is_ok());
-    let e = lap.weights(&d, Order::Post(max_k + 1)).unwrap_err();
+    assert!(lap.weights(&d, post(max_k)).is_ok());
+    let e = lap.weights(&d, post(max_k + 1)).unwrap_err();
     assert_eq!(e.path, "k");
     assert!(e.message.contains("max_k"), "{e}");
-    assert!(lap.post_timeline(0, 0, max_k + 1, &[5.0]).is_err());
+    assert!(lap
+        .post_timeline(0, 0, PostK::saturating(max_k + 1), &[5.0])
+        .is_err());
     assert!(lap.check_order(Order::Exact).is_err());
-    assert!(exact.weights(&d, Order::Post(1000)).is_ok());
+    assert!(exact.weights(&d, post(1000)).is_ok());
     // Noisier samples answer fewer orders.
     let noisy = twin(&exact, 1e-4, 1).unwrap();
     assert!(noisy.max_k() < max_k, "{} vs {max_k}", noisy.max_k());
-    assert!(noisy.weights(&d, Order::Post(30)).is_err());
+    assert!(noisy.weights(&d, post(30)).is_err());
 }
 
 /// An irregular grid (random σ, log-uniform over the default range) inverts
@@ -291,7 +299,7 @@ fn smallest_and_largest_grids() {
                 steps,
                 deadline: None,
             };
-            let f = weights(&d, Order::Post(k), h);
+            let f = weights(&d, post(k), h);
             let err = (dot(&small.fit(k, &f), &v) - f[24]).abs();
             assert!(err <= bound, "k = {k}, T = {steps}: {err} > {bound}");
         }
@@ -303,9 +311,7 @@ fn smallest_and_largest_grids() {
 }
 
 fn safetensors_bytes(lib: &Library) -> Vec<u8> {
-    let mut bytes = Vec::new();
-    lib.write_safetensors(&mut bytes).unwrap();
-    bytes
+    lib.to_safetensors().unwrap()
 }
 
 /// Exact and Laplace-only libraries, with a stochastic policy, round-trip
@@ -319,8 +325,7 @@ fn safetensors_round_trip() {
     let dir = tempfile::tempdir().unwrap();
     for lib in [exact, lap] {
         let path = dir.path().join("lib.safetensors");
-        let file = std::fs::File::create(&path).unwrap();
-        lib.write_for_path(&path, file).unwrap();
+        lib.save(&path).unwrap();
         let back = Library::load(&path).unwrap();
         assert_eq!(back, lib);
         assert_eq!(back.max_k(), lib.max_k());
@@ -377,8 +382,8 @@ fn safetensors_refuses_broken_files() {
 /// bounded run, and more episodes bring it closer.
 #[test]
 fn learning_converges_on_a_small_mdp() {
-    use fechner::fidelity::{compare_libraries, default_specs};
-    use fechner::learn::{learn_from_mdp, LearnOptions};
+    use fechner::offline::fidelity::{compare_libraries, default_specs};
+    use fechner::offline::learn::{learn_from_mdp, LearnOptions};
     let doc = serde_json::json!({"name": "demo", "gridworld": {"map": ["S....", ".#..A", "....B"],
         "rewards": {"A": 1.0, "B": 2.0}, "slip": 0.0, "step_reward": 0.0}});
     let exact = build(&doc, "demo", &BuildOptions::default(), &|_, _| {}).unwrap();
@@ -397,8 +402,12 @@ fn learning_converges_on_a_small_mdp() {
             steps: 6.0,
             deadline: None,
         };
-        let w = lib.weights(&spec, lib.default_k).unwrap();
-        assert!(lib.decide(0, lib.default_k, &w, None).chosen.is_some());
+        let w = lib.weights(&spec, lib.default_k()).unwrap();
+        assert!(
+            crate::support::decide_at(&lib, 0, lib.default_k(), &w, None)
+                .chosen
+                .is_some()
+        );
         compare_libraries(&exact, &lib, 1, &specs)
     };
     let (e_few, _) = run(50);
@@ -412,7 +421,7 @@ fn learning_converges_on_a_small_mdp() {
 /// refused with its number.
 #[test]
 fn learning_from_logged_transitions() {
-    use fechner::learn::{learn_from_transitions, LearnOptions};
+    use fechner::offline::learn::{learn_from_transitions, LearnOptions};
     let doc = serde_json::json!({"name": "line", "actions": ["go"], "start": "0",
         "transitions": {"0": {"go": [[1.0, "1", 0.0, false]]}, "1": {"go": [[1.0, "2", 1.0, true]]}},
         "policies": {"p": {"0": "go", "1": "go"}}});
@@ -421,7 +430,7 @@ fn learning_from_logged_transitions() {
     let lib = learn_from_transitions(&doc, "line", &LearnOptions::default(), "p", &log).unwrap();
     // V_γ(0) = γ for a reward one step after the next.
     let v = lib.samples(0, 0);
-    for (g, x) in lib.gammas.iter().zip(v) {
+    for (g, x) in lib.gammas().iter().zip(v.to_vec()) {
         assert!((x - g).abs() < 1e-2, "{g}: {x}");
     }
     let e = learn_from_transitions(&doc, "line", &LearnOptions::default(), "p", "{\"s\":\"9\"}")

@@ -1,9 +1,10 @@
 //! The `fechner.library/v1` format: written libraries read back identically,
 //! and invalid files are refused with the file's name and the first problem.
 
-use fechner::build::{build, BuildOptions};
+use crate::support::post;
 use fechner::library::Library;
 use fechner::maths::discount::{Discount, Order};
+use fechner::offline::build::{build, BuildOptions};
 use serde_json::{json, Value};
 
 fn demo_mdp() -> Value {
@@ -48,8 +49,8 @@ fn laplace_only_library_loads() {
     doc["defaults"] = json!({"k": 10, "horizon": 500});
     let lib = Library::from_json_slice(doc.to_string().as_bytes(), "lap.json").unwrap();
     assert!(!lib.is_exact());
-    assert_eq!(lib.horizon, 500);
-    assert_eq!(lib.default_k, Order::Post(10));
+    assert_eq!(lib.horizon(), 500);
+    assert_eq!(lib.default_k(), post(10));
     let exact = lib.check_order(Order::Exact).unwrap_err();
     assert!(exact.message.contains("Laplace-only"), "{exact}");
 }
@@ -65,20 +66,21 @@ fn stochastic_policy_actions_round_trip() {
         again["policies"][0]["actions"][0],
         json!({"1": 0.25, "3": 0.75})
     );
-    let d = lib.decide(
+    let d = crate::support::decide_at(
+        &lib,
         0,
-        Order::Post(30),
+        post(30),
         &lib.weights(
             &Discount::Horizon {
                 steps: 10.0,
                 deadline: None,
             },
-            Order::Post(30),
+            post(30),
         )
         .unwrap(),
         None,
     );
-    let j = lib.decision_json(&d);
+    let j = crate::support::decision_json(&lib, 0, &d);
     assert_eq!(j["values"][0]["action"], json!("right"));
     assert_eq!(
         j["values"][0]["action_probs"],
@@ -197,15 +199,16 @@ fn decision_values_are_weighted_sums() {
         power: 1.0,
         deadline: None,
     };
-    for k in [Order::Post(1), Order::Post(30), Order::Exact] {
+    for k in [post(1), post(30), Order::Exact] {
         let w = lib.weights(&spec, k).unwrap();
-        assert_eq!(w.len(), lib.horizon);
+        assert_eq!(w.len(), lib.horizon());
         for s in 0..lib.n_states() {
-            let d = lib.decide(s, k, &w, None);
+            let d = crate::support::decide_at(&lib, s, k, &w, None);
             for &(p, v) in &d.values {
                 let g = lib.exact_timeline(s, p).unwrap();
                 // The order of summation is the library's choice: equal to
                 // rounding, not bit for bit.
+                let g = g.to_vec();
                 let want: f64 = g.iter().zip(&w).map(|(g, w)| g * w).sum();
                 let scale: f64 = g.iter().zip(&w).map(|(g, w)| (g * w).abs()).sum();
                 assert!((v - want).abs() <= 1e-14 * scale, "{v} vs {want}");
@@ -218,22 +221,27 @@ fn decision_values_are_weighted_sums() {
 /// key order and written by serde_json's generic path, with the echoed id
 /// (given already compacted) appended as raw text: the oracle of
 /// `DecisionView::write_json`.
-fn decision_oracle(lib: &Library, d: &fechner::library::Decision, id: Option<&str>) -> String {
+fn decision_oracle(
+    lib: &Library,
+    state: usize,
+    d: &fechner::decision::Decision,
+    id: Option<&str>,
+) -> String {
     use fechner::maths::policy::Action;
-    let action = |p: usize| match &lib.policies[p].actions[d.state] {
+    let action = |p: usize| match &lib.policies()[p].actions[state] {
         Action::None => Value::Null,
-        a => json!(lib.actions[a.most_probable().unwrap()]),
+        a => json!(lib.actions()[a.most_probable().unwrap()]),
     };
     let values: Vec<Value> = d
         .values
         .iter()
         .map(|&(p, v)| {
             let mut entry =
-                json!({"policy": lib.policies[p].name, "value": v, "action": action(p)});
-            if let Action::Stochastic(dist) = &lib.policies[p].actions[d.state] {
+                json!({"policy": lib.policies()[p].name, "value": v, "action": action(p)});
+            if let Action::Stochastic(dist) = &lib.policies()[p].actions[state] {
                 let probs: serde_json::Map<String, Value> = dist
                     .iter()
-                    .map(|&(a, q)| (lib.actions[a].clone(), json!(q)))
+                    .map(|&(a, q)| (lib.actions()[a].clone(), json!(q)))
                     .collect();
                 entry["action_probs"] = Value::Object(probs);
             }
@@ -242,8 +250,8 @@ fn decision_oracle(lib: &Library, d: &fechner::library::Decision, id: Option<&st
         .collect();
     let chosen = d.chosen;
     let doc = json!({
-        "state": lib.states[d.state],
-        "policy": chosen.map(|p| lib.policies[p].name.clone()),
+        "state": lib.states()[state],
+        "policy": chosen.map(|p| lib.policies()[p].name.clone()),
         "action": chosen.map_or(Value::Null, action),
         "value": chosen.and_then(|p| d.values.iter().find(|(q, _)| *q == p)).map(|&(_, v)| v),
         "k": d.k.to_json(),
@@ -262,7 +270,7 @@ fn decision_oracle(lib: &Library, d: &fechner::library::Decision, id: Option<&st
 /// echoed ids.
 #[test]
 fn decision_writer_matches_serde() {
-    use fechner::library::{Decision, DecisionView};
+    use fechner::decision::{AtState, Decision, DecisionView};
     use serde_json::value::RawValue;
     let mut doc = to_value(&demo_library());
     doc.as_object_mut().unwrap().remove("model");
@@ -303,15 +311,16 @@ fn decision_writer_matches_serde() {
                 power: 1.0,
                 deadline: None,
             },
-            Order::Post(5),
+            post(5),
         ),
     ];
     let subsets: [Option<&[usize]>; 3] = [None, Some(&[1]), Some(&[0, 1])];
-    let check = |d: &Decision, id: Option<&(Box<RawValue>, &str)>| {
-        let view = DecisionView::new(&lib, d, id.map(|(raw, _)| &**raw));
+    let check = |s: usize, d: &Decision, id: Option<&(Box<RawValue>, &str)>| {
+        let at = AtState::new(&lib, s);
+        let view = DecisionView::new(&at, d, id.map(|(raw, _)| &**raw));
         let mut fast = Vec::new();
         view.write_json(&mut fast);
-        let oracle = decision_oracle(&lib, d, id.map(|&(_, echoed)| echoed));
+        let oracle = decision_oracle(&lib, s, d, id.map(|&(_, echoed)| echoed));
         assert_eq!(String::from_utf8_lossy(&fast), oracle);
         serde_json::from_slice::<Value>(&fast).expect("valid JSON");
     };
@@ -321,7 +330,11 @@ fn decision_writer_matches_serde() {
         for s in 0..lib.n_states() {
             for subset in subsets {
                 for id in &ids {
-                    check(&lib.decide(s, *k, &w, subset), id.as_ref());
+                    check(
+                        s,
+                        &crate::support::decide_at(&lib, s, *k, &w, subset),
+                        id.as_ref(),
+                    );
                     checked += 1;
                 }
             }
@@ -334,12 +347,11 @@ fn decision_writer_matches_serde() {
     ] {
         for chosen in [None, Some(0), Some(1)] {
             let d = Decision {
-                state: 1,
-                k: Order::Post(1000),
+                k: post(1000),
                 chosen,
                 values: values.clone(),
             };
-            check(&d, None);
+            check(1, &d, None);
             checked += 1;
         }
     }

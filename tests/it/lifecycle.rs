@@ -97,9 +97,8 @@ fn corrupt_library_stops_the_start() {
     assert!(line.contains("gammas"), "the problem is not stated: {line}");
 
     let st = tempfile::tempdir().expect("tempdir");
-    let mut bytes = Vec::new();
-    crate::support::demo_library()
-        .write_safetensors(&mut bytes)
+    let mut bytes = crate::support::demo_library()
+        .to_safetensors()
         .expect("write");
     bytes.truncate(bytes.len() - 17);
     std::fs::write(st.path().join("cut.safetensors"), &bytes).expect("write");

@@ -2,9 +2,10 @@
 //! build` makes of `policies/fig5.mdp.json`, it is the library compiled into
 //! the binary, and it reproduces the paper's Fig. 5 claim.
 
-use fechner::build::{build, BuildOptions};
+use crate::support::post;
 use fechner::library::Library;
 use fechner::maths::discount::{Discount, Order};
+use fechner::offline::build::{build, BuildOptions};
 
 fn manifest(path: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
@@ -31,7 +32,7 @@ fn committed_library_is_a_fresh_build() {
 /// Algorithm 1 offline on the library's own model: at every step the horizon
 /// shrinks by one and the policy is re-selected. Returns the total reward.
 fn run_alg1(lib: &Library, steps: u32, k: Order) -> f64 {
-    let mdp = &lib.model.as_ref().unwrap().mdp;
+    let mdp = lib.model().unwrap().mdp();
     let spec = Discount::Horizon {
         steps: f64::from(steps),
         deadline: None,
@@ -43,9 +44,9 @@ fn run_alg1(lib: &Library, steps: u32, k: Order) -> f64 {
             break;
         }
         let w = lib.weights(&spec.shifted(t), k).unwrap();
-        let d = lib.decide(s, k, &w, None);
+        let d = crate::support::decide_at(lib, s, k, &w, None);
         let Some(p) = d.chosen else { break };
-        let a = lib.policies[p].actions[s].most_probable().unwrap();
+        let a = lib.policies()[p].actions[s].most_probable().unwrap();
         let outcomes = mdp.transitions[s][a].as_ref().unwrap();
         assert_eq!(outcomes.len(), 1, "fig5 is deterministic");
         total += outcomes[0].reward;
@@ -85,7 +86,7 @@ fn fig5_exact_reaches_the_best_reward_for_every_horizon() {
 fn fig5_k30_fraction() {
     let lib = Library::reference();
     let hits = (1..=60u32)
-        .filter(|&t| run_alg1(&lib, t, Order::Post(30)) == best_reachable(t))
+        .filter(|&t| run_alg1(&lib, t, post(30)) == best_reachable(t))
         .count();
     eprintln!("fig5, k = 30: best reward reached for {hits} of 60 horizons");
     assert!(hits >= 50, "only {hits} of 60");

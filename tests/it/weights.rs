@@ -1,6 +1,7 @@
 //! Post-k weights against independent values: the stored vectors, the
 //! paper's figures (contract §9), a slow quadrature oracle, and properties.
 
+use crate::support::post;
 use fechner::maths::discount::{Discount, Order};
 use fechner::maths::weights::{impulse_response, post_timeline, weights};
 use serde_json::{json, Value};
@@ -67,7 +68,7 @@ const EIGHT_DIGITS: f64 = 0.5e-8;
 fn lemma_one_figures() {
     // Contract §9 (paper Lemma 1), T = 40.
     let d = spec(json!({"kind": "horizon", "steps": 40}));
-    let w30 = weights(&d, Order::Post(30), 100);
+    let w30 = weights(&d, post(30), 100);
     assert!(
         (w30[24] - 0.989_949_19).abs() <= EIGHT_DIGITS,
         "{}",
@@ -80,7 +81,7 @@ fn lemma_one_figures() {
     );
     // F(100) = 1.1612e-9 is quoted to 5 significant digits.
     assert!((w30[99] - 1.1612e-9).abs() <= 0.5e-13, "{}", w30[99]);
-    let w3 = weights(&d, Order::Post(3), 100);
+    let w3 = weights(&d, post(3), 100);
     for (tau, want) in [
         (1, 0.999_933_53),
         (5, 0.993_347_79),
@@ -100,7 +101,7 @@ fn hyperbolic_impulse_figures() {
     // Contract §9: hyperbolic rate 0.2, power 1, reward at τ = 25.
     let d = spec(json!({"kind": "hyperbolic", "rate": 0.2, "power": 1}));
     for (k, want) in [(10, 0.164_407_82), (30, 0.165_901_42), (80, 0.166_378_22)] {
-        let w = weights(&d, Order::Post(k), 25);
+        let w = weights(&d, post(k), 25);
         assert!((w[24] - want).abs() <= EIGHT_DIGITS, "k = {k}: {}", w[24]);
     }
     let w = weights(&d, Order::Exact, 25);
@@ -268,13 +269,7 @@ fn post_timeline_of_an_impulse_is_the_impulse_response() {
 
 #[test]
 fn horizon_weights_do_not_decrease_with_the_horizon() {
-    for k in [
-        Order::Post(1),
-        Order::Post(2),
-        Order::Post(30),
-        Order::Post(1000),
-        Order::Exact,
-    ] {
+    for k in [post(1), post(2), post(30), post(1000), Order::Exact] {
         let mut prev = vec![0.0; 300];
         for t in 0..=120u32 {
             let w = weights(&spec(json!({"kind": "horizon", "steps": t})), k, 300);
@@ -331,7 +326,7 @@ fn large_k_approaches_exact_within_a_taylor_bound() {
         spec(json!({"kind": "exponential", "gamma": 0.5})),
         spec(json!({"kind": "exponential", "gamma": 0.95})),
     ] {
-        let post = weights(&d, Order::Post(k), 250);
+        let post = weights(&d, post(k), 250);
         let exact = weights(&d, Order::Exact, 250);
         for tau in 1..=250usize {
             let t = tau as f64;
@@ -491,7 +486,7 @@ fn fast_weights_agree_with_the_slow_oracle() {
     let mut worst = 0.0_f64;
     for d in &specs {
         for k in [1u32, 2, 5, 30, 300, 1000] {
-            let w = weights(d, Order::Post(k), 120);
+            let w = weights(d, post(k), 120);
             for tau in [1usize, 7, 30, 120] {
                 let want = oracle(d, k, tau as f64);
                 let err = (w[tau - 1] - want).abs();
@@ -521,9 +516,9 @@ fn steep_narrow_pieces_keep_their_accuracy() {
     let above_hi = spec(json!({"kind": "window", "from": hi}));
     for k in [1u32, 2, 30, 1000] {
         let h = 12_000;
-        let w = weights(&d, Order::Post(k), h);
-        let s_lo = weights(&above_lo, Order::Post(k), h);
-        let s_hi = weights(&above_hi, Order::Post(k), h);
+        let w = weights(&d, post(k), h);
+        let s_lo = weights(&above_lo, post(k), h);
+        let s_hi = weights(&above_hi, post(k), h);
         for tau in [1usize, 100, 5_000, 9_990, 10_000, 10_010, 12_000] {
             let mass = s_lo[tau - 1] - s_hi[tau - 1];
             let want = s_hi[tau - 1] + 0.5 * mass;
@@ -575,7 +570,7 @@ fn shifting_rules() {
             deadline: None
         }
     );
-    for k in [Order::Post(1), Order::Post(30), Order::Exact] {
+    for k in [post(1), post(30), Order::Exact] {
         assert!(weights(&gone, k, 50).iter().all(|&x| x == 0.0));
         assert!(weights(&w.shifted(50), k, 50).iter().all(|&x| x == 0.0));
     }
@@ -612,7 +607,7 @@ fn shifting_rules() {
             deadline: Some(0.0)
         }
     );
-    assert!(weights(&e0, Order::Post(5), 20).iter().all(|&x| x == 0.0));
+    assert!(weights(&e0, post(5), 20).iter().all(|&x| x == 0.0));
     let y = spec(json!({"kind": "hyperbolic", "rate": 0.2}));
     assert_eq!(y.shifted(7), y);
     let m = spec(json!({"kind": "mixture", "terms": [
@@ -998,9 +993,9 @@ fn canonical_json_round_trips() {
 
 #[test]
 fn orders() {
-    assert_eq!(Order::from_json(&json!(30), "k"), Ok(Order::Post(30)));
-    assert_eq!(Order::from_json(&json!(30.0), "k"), Ok(Order::Post(30)));
-    assert_eq!(Order::from_json(&json!(1000), "k"), Ok(Order::Post(1000)));
+    assert_eq!(Order::from_json(&json!(30), "k"), Ok(post(30)));
+    assert_eq!(Order::from_json(&json!(30.0), "k"), Ok(post(30)));
+    assert_eq!(Order::from_json(&json!(1000), "k"), Ok(post(1000)));
     assert_eq!(Order::from_json(&json!("exact"), "k"), Ok(Order::Exact));
     for bad in [
         json!(2.5),
@@ -1021,17 +1016,17 @@ fn orders() {
             e.message
         );
     }
-    assert_eq!(Order::parse("30"), Ok(Order::Post(30)));
+    assert_eq!(Order::parse("30"), Ok(post(30)));
     assert_eq!(Order::parse("exact"), Ok(Order::Exact));
     for bad in ["0", "1001", "2.5", "abc", "", "-1"] {
         assert_eq!(Order::parse(bad).expect_err("refused").path, "k");
     }
-    for k in [Order::Post(1), Order::Post(30), Order::Exact] {
+    for k in [post(1), post(30), Order::Exact] {
         assert_eq!(Order::from_json(&k.to_json(), "k"), Ok(k));
         assert_eq!(Order::parse(&k.to_string()), Ok(k));
     }
     assert_eq!(Order::Exact.to_string(), "exact");
-    assert_eq!(Order::Post(7).to_string(), "7");
+    assert_eq!(post(7).to_string(), "7");
 }
 
 // ---------------------------------------------------------------------------
@@ -1132,9 +1127,9 @@ fn random_specs_give_bounded_finite_weights() {
         }
         let k = match r.below(5) {
             0 => Order::Exact,
-            1 => Order::Post(1),
-            2 => Order::Post(1000),
-            _ => Order::Post(1 + r.below(1000) as u32),
+            1 => post(1),
+            2 => post(1000),
+            _ => post(1 + r.below(1000) as u32),
         };
         let top = max_f(&d);
         for (tau, w) in weights(&d, k, 150).iter().enumerate() {
@@ -1160,7 +1155,7 @@ fn long_horizons_stay_finite() {
         }
         let d = spec(case["discount"].clone());
         let top = max_f(&d);
-        for k in [Order::Post(1), Order::Post(1000)] {
+        for k in [post(1), post(1000)] {
             let w = weights(&d, k, 100_000);
             assert!(
                 w.iter()
@@ -1188,13 +1183,7 @@ fn extreme_valid_numbers_stay_finite() {
     for v in specs {
         let d = spec(v.clone());
         let top = max_f(&d);
-        for k in [
-            Order::Post(1),
-            Order::Post(2),
-            Order::Post(30),
-            Order::Post(1000),
-            Order::Exact,
-        ] {
+        for k in [post(1), post(2), post(30), post(1000), Order::Exact] {
             for (tau, w) in weights(&d, k, 300).iter().enumerate() {
                 assert!(
                     w.is_finite() && *w >= 0.0 && *w <= top * (1.0 + 1e-12),
@@ -1241,7 +1230,7 @@ fn timing() {
             let mut per = f64::INFINITY;
             for _ in 0..30 {
                 let start = std::time::Instant::now();
-                std::hint::black_box(weights(&d, Order::Post(k), 1024));
+                std::hint::black_box(weights(&d, post(k), 1024));
                 per = per.min(start.elapsed().as_secs_f64());
             }
             line.push_str(&format!("  k={k}: {:.3} ms", per * 1e3));

@@ -234,3 +234,25 @@ impl TestApp {
         read(req.send().await.expect("POST")).await
     }
 }
+
+/// Post order `k` (a constant of a test: in 1..=1000).
+pub const fn post(k: u32) -> fechner::maths::discount::Order {
+    fechner::maths::discount::Order::Post(fechner::maths::discount::PostK::saturating(k))
+}
+
+/// The decision of `lib` at state `s` (the library API's decide, as a
+/// tabular source).
+pub fn decide_at(
+    lib: &Library,
+    s: usize,
+    k: fechner::maths::discount::Order,
+    weights: &[f64],
+    subset: Option<&[usize]>,
+) -> fechner::decision::Decision {
+    fechner::decision::decide(&fechner::decision::AtState::new(lib, s), k, weights, subset)
+}
+
+/// The decision JSON of `d`, made by `lib` at state `s`.
+pub fn decision_json(lib: &Library, s: usize, d: &fechner::decision::Decision) -> Value {
+    fechner::decision::to_json(&fechner::decision::AtState::new(lib, s), d)
+}

@@ -14,12 +14,12 @@
 //! `1/√(fewest updates of a state the policy acts in)`, which sets its
 //! max_k.
 
-use crate::fidelity::SplitMix64;
-use crate::library::Library;
-use crate::maths::discount::Order;
+use crate::library::{Library, Numbers, Parts, MAX_HORIZON};
+use crate::maths::discount::{Order, PostK};
 use crate::maths::evaluate::default_gammas;
 use crate::maths::mdp::Mdp;
-use crate::maths::policy::{Action, Policy, PolicySpec};
+use crate::maths::policy::{Policy, PolicySpec};
+use crate::maths::rng::SplitMix64;
 use crate::maths::InputError;
 use serde_json::Value;
 
@@ -46,8 +46,8 @@ impl Default for LearnOptions {
             policies: None,
             episodes: 1000,
             max_steps: 1000,
-            gammas: crate::build::DEFAULT_GAMMAS,
-            horizon: crate::build::DEFAULT_HORIZON,
+            gammas: super::build::DEFAULT_GAMMAS,
+            horizon: super::build::DEFAULT_HORIZON,
             seed: 0,
         }
     }
@@ -209,24 +209,17 @@ pub fn learn_from_transitions(
 }
 
 fn setup(doc: &Value, opts: &LearnOptions) -> Result<(Mdp, Vec<Policy>, Vec<f64>), InputError> {
-    if opts.horizon == 0 || opts.horizon > crate::library::MAX_HORIZON {
+    if opts.horizon == 0 || opts.horizon > MAX_HORIZON {
         return Err(InputError::new("--horizon", "out of range"));
     }
-    let (mdp, policies) = crate::build::model_and_policies(doc, opts.policies.as_ref())?;
+    let (mdp, policies) = super::build::model_and_policies(doc, opts.policies.as_ref())?;
     Ok((mdp, policies, default_gammas(opts.gammas, opts.horizon)))
 }
 
 /// One sampled transition of `policy` from `s`; `None` where it takes no
 /// action or the MDP offers none.
 fn step(mdp: &Mdp, policy: &Policy, s: usize, rng: &mut SplitMix64) -> Option<Transition> {
-    let a = match &policy.actions[s] {
-        Action::None => return None,
-        Action::Det(a) => *a,
-        Action::Stochastic(dist) => dist[rng.pick(dist.iter().map(|&(_, p)| p))?].0,
-    };
-    let outcomes = mdp.transitions[s][a].as_ref()?;
-    let i = rng.pick(outcomes.iter().map(|o| o.prob))?;
-    let o = &outcomes[i];
+    let (_, o) = mdp.sample_step(s, &policy.actions[s], rng)?;
     let ends = o.done || mdp.terminal[o.next] || !policy.actions[o.next].acts();
     Some(Transition {
         s,
@@ -253,26 +246,26 @@ fn finish(
     } else {
         (1.0 / (fewest as f64).sqrt()).clamp(1e-9, 0.5)
     };
-    let lib = Library::from_parts(
-        name.to_string(),
-        format!(
+    let lib = Library::from_parts(Parts {
+        name: name.to_string(),
+        description: format!(
             "values learnt by TD(0) over {} discount factors",
             gammas.len()
         ),
-        mdp.states.clone(),
-        mdp.actions.clone(),
+        states: mdp.states.clone(),
+        actions: mdp.actions.clone(),
         policies,
         gammas,
-        values,
-        None,
-        Some(doc.clone()),
-        Order::Post(LEARNT_DEFAULT_K),
-        opts.horizon,
-    )?;
-    let mut lib = lib.with_precision(Some(precision))?;
+        values: Numbers::F64(values),
+        timelines: None,
+        model: Some(doc.clone()),
+        default_k: Order::Post(PostK::saturating(1)),
+        horizon: opts.horizon,
+        precision: Some(precision),
+    })?;
     // Estimates this coarse answer few orders: default to one the library answers.
-    lib.default_k = Order::Post(LEARNT_DEFAULT_K.min(lib.max_k()));
-    Ok(lib)
+    let k = PostK::saturating(LEARNT_DEFAULT_K.min(lib.max_k()));
+    lib.with_default_k(Order::Post(k))
 }
 
 /// Default k of a learnt library (lowered to its max_k where that is smaller).

@@ -1,9 +1,9 @@
 //! `POST /admin/reload`: re-read the library directory, guarded by a bearer token.
 
-use super::error::ApiError;
-use super::extract::IgnoredBody;
-use super::metrics::ReloadTrigger;
-use super::state::AppState;
+use crate::server::error::ApiError;
+use crate::server::extract::IgnoredBody;
+use crate::server::metrics::ReloadTrigger;
+use crate::server::state::AppState;
 use axum::extract::State;
 use axum::http::{header, HeaderMap};
 use axum::Json;

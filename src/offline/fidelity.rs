@@ -1,4 +1,4 @@
-//! How close a Laplace-only library gets to the exact one (contract §8):
+//! How close a Laplace-only library gets to the exact one (reference §8):
 //! what `fechner fidelity` runs.
 //!
 //! The exact library of an MDP and its Laplace-only twin (the same γ grid
@@ -13,10 +13,11 @@
 //! twin's `max_k` are measured too (the service would refuse them), and
 //! marked.
 
-use crate::build::{build, BuildOptions};
-use crate::library::Library;
-use crate::maths::discount::{Discount, Order};
+use super::build::{build, BuildOptions};
+use crate::library::{Library, Numbers, Parts};
+use crate::maths::discount::{Discount, Order, PostK};
 use crate::maths::inversion::online_post_weights;
+use crate::maths::rng::SplitMix64;
 use crate::maths::weights::weights;
 use crate::maths::{argmax_with_ties, InputError};
 use serde_json::Value;
@@ -49,8 +50,8 @@ pub struct FidelityOptions {
 impl Default for FidelityOptions {
     fn default() -> Self {
         FidelityOptions {
-            gammas: crate::build::DEFAULT_GAMMAS,
-            horizon: crate::build::DEFAULT_HORIZON,
+            gammas: super::build::DEFAULT_GAMMAS,
+            horizon: super::build::DEFAULT_HORIZON,
             ks: vec![3, 5, 10, 20, 30],
             noise: vec![0.0, 1e-4, 1e-3],
             seed: 0,
@@ -107,9 +108,9 @@ pub fn fidelity(doc: &Value, name: &str, opts: &FidelityOptions) -> Result<Repor
     let exact = build(doc, name, &build_opts, &|_, _| {})?;
     let (n, p, m, h) = (
         exact.n_states(),
-        exact.policies.len(),
-        exact.gammas.len(),
-        exact.horizon,
+        exact.policies().len(),
+        exact.gammas().len(),
+        exact.horizon(),
     );
     let mass = reward_mass(&exact);
     let specs: Vec<Discount> = opts
@@ -153,7 +154,7 @@ pub fn fidelity(doc: &Value, name: &str, opts: &FidelityOptions) -> Result<Repor
             if opts.online_post && eps == 0.0 {
                 let post: Option<Vec<Vec<f64>>> = f_exact
                     .iter()
-                    .map(|f| online_post_weights(&lib.gammas, k, f))
+                    .map(|f| online_post_weights(lib.gammas(), k, f))
                     .collect();
                 if let Some(post) = post {
                     let (value_error, agreement) = compare(&exact, lib, &exact_values, &post, mass);
@@ -170,7 +171,7 @@ pub fn fidelity(doc: &Value, name: &str, opts: &FidelityOptions) -> Result<Repor
         }
     }
     Ok(Report {
-        name: exact.name.clone(),
+        name: exact.name().to_string(),
         shape: (n, p, m, h),
         mass,
         specs: specs.len(),
@@ -186,9 +187,11 @@ pub fn fidelity(doc: &Value, name: &str, opts: &FidelityOptions) -> Result<Repor
 pub fn twin(exact: &Library, epsilon: f64, seed: u64) -> Result<Library, InputError> {
     let mut rng = SplitMix64::new(seed ^ epsilon.to_bits());
     let values: Vec<f64> = exact
-        .values
-        .iter()
-        .map(|&v| {
+        .values()
+        .as_row()
+        .to_vec()
+        .into_iter()
+        .map(|v| {
             if epsilon > 0.0 {
                 v * (1.0 + epsilon * rng.normal())
             } else {
@@ -196,25 +199,28 @@ pub fn twin(exact: &Library, epsilon: f64, seed: u64) -> Result<Library, InputEr
             }
         })
         .collect();
-    let lib = Library::from_parts(
-        exact.name.clone(),
-        exact.description.clone(),
-        exact.states.clone(),
-        exact.actions.clone(),
-        exact.policies.clone(),
-        exact.gammas.clone(),
-        values,
-        None,
-        exact.model.as_ref().map(|m| m.document.clone()),
-        Order::Post(10),
-        exact.horizon,
-    )?;
-    if epsilon > 0.0 {
-        lib.with_precision(Some(epsilon))
-    } else {
-        Ok(lib)
-    }
+    Library::from_parts(Parts {
+        name: exact.name().to_string(),
+        description: exact.description().to_string(),
+        states: exact.states().to_vec(),
+        actions: exact.actions().to_vec(),
+        policies: exact.policies().to_vec(),
+        gammas: exact.gammas().to_vec(),
+        values: Numbers::F64(values),
+        timelines: None,
+        model: exact.model().map(|m| m.document().clone()),
+        default_k: Order::Post(PostK::saturating(1)),
+        horizon: exact.horizon(),
+        precision: (epsilon > 0.0).then_some(epsilon),
+    })
+    .and_then(|lib| {
+        let k = PostK::saturating(TWIN_DEFAULT_K.min(lib.max_k()));
+        lib.with_default_k(Order::Post(k))
+    })
 }
+
+/// Default k of a twin (lowered to its max_k where that is smaller).
+pub const TWIN_DEFAULT_K: u32 = 10;
 
 /// The default specs of [`FidelityOptions`]: horizons 1..60 and hyperbolic rates.
 pub fn default_specs() -> Vec<Discount> {
@@ -235,11 +241,11 @@ pub fn default_specs() -> Vec<Discount> {
 
 /// M: the largest `Σ_τ |g(τ)|` over the exact library's states and policies.
 fn reward_mass(exact: &Library) -> f64 {
-    let (n, p) = (exact.n_states(), exact.policies.len());
+    let (n, p) = (exact.n_states(), exact.policies().len());
     (0..p)
         .flat_map(|pi| (0..n).map(move |s| (s, pi)))
         .filter_map(|(s, pi)| exact.exact_timeline(s, pi))
-        .map(|g| g.iter().map(|x| x.abs()).sum::<f64>())
+        .map(|g| g.to_vec().iter().map(|x| x.abs()).sum::<f64>())
         .fold(0.0f64, f64::max)
 }
 
@@ -250,10 +256,10 @@ fn exact_weights_and_values(
     specs: &[Discount],
     k: u32,
 ) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
-    let (n, p, h) = (exact.n_states(), exact.policies.len(), exact.horizon);
+    let (n, p, h) = (exact.n_states(), exact.policies().len(), exact.horizon());
     let w: Vec<Vec<f64>> = specs
         .iter()
-        .map(|d| weights(d, Order::Post(k), h))
+        .map(|d| weights(d, Order::Post(PostK::saturating(k)), h))
         .collect();
     let values = w
         .iter()
@@ -290,14 +296,14 @@ fn compare(
     coefficients: &[Vec<f64>],
     mass: f64,
 ) -> (f64, f64) {
-    let (n, p) = (exact.n_states(), exact.policies.len());
+    let (n, p) = (exact.n_states(), exact.policies().len());
     let scale = if mass > 0.0 { mass } else { 1.0 };
     let mut worst = 0.0f64;
     let (mut pairs, mut agree) = (0usize, 0usize);
     for (ev, c) in exact_values.iter().zip(coefficients) {
         for s in 0..n {
             let acting: Vec<usize> = (0..p)
-                .filter(|&pi| exact.policies[pi].actions[s].acts())
+                .filter(|&pi| exact.policies()[pi].actions[s].acts())
                 .collect();
             let approx: Vec<f64> = (0..p).map(|pi| lib.value(s, pi, c)).collect();
             for pi in 0..p {
@@ -362,5 +368,3 @@ pub fn markdown(r: &Report) -> String {
     }
     out
 }
-
-pub use crate::rng::SplitMix64;

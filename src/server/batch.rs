@@ -1,18 +1,18 @@
-//! `POST /v1/libraries/{id}/decide` and `…/decide/batch`, and the decision
-//! JSON of contract §7 that episodes share.
+//! `POST /v1/libraries/{id}/decide/batch` answered: items parsed one by one
+//! straight from their text, a spec repeated from the previous item reused
+//! without parsing it or looking it up, one decision buffer for all, and each
+//! item's failure answered in its place.
 
-use super::cache::WeightKey;
+use super::decision::{
+    cached_weights, check_id, decide_with, resolve_k, resolve_state, resolve_subset, write_decision,
+};
 use super::error::{ApiError, Problem};
-use super::extract::{parse_json, JsonBody, JsonBytes, PathParam};
-use super::libraries::library;
-use super::state::{AppState, LoadedLibrary};
-use crate::library::jsontext::{compact_json, nesting_depth};
-use crate::library::{Decision, DecisionView, Library};
+use super::extract::parse_json;
+use super::registry::LoadedLibrary;
+use super::state::AppState;
+use crate::decision::{compact_json, nesting_depth, Decision};
+use crate::library::Library;
 use crate::maths::discount::{Discount, Order};
-use axum::body::Body;
-use axum::extract::State;
-use axum::http::{header, HeaderValue};
-use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use serde_json::value::RawValue;
 use serde_json::Value;
@@ -20,20 +20,6 @@ use std::sync::Arc;
 
 /// Most requests in one batch.
 pub const MAX_BATCH_ITEMS: usize = 10_000;
-
-/// A decide request (contract §7).
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DecideRequest {
-    state: Value,
-    discount: Value,
-    #[serde(default)]
-    k: Option<Value>,
-    #[serde(default)]
-    policies: Option<Vec<String>>,
-    #[serde(default)]
-    id: Option<Box<RawValue>>,
-}
 
 /// `{"requests": [...]}`, borrowing from the body.
 #[derive(Debug, Deserialize)]
@@ -70,175 +56,10 @@ struct ItemId<'a> {
     id: Option<&'a RawValue>,
 }
 
-/// A request's `state`, as 422 if unknown.
-pub fn resolve_state(lib: &Library, v: &Value) -> Result<usize, ApiError> {
-    Ok(lib.resolve_state(v, "state")?)
-}
-
-/// Checks that `lib` answers order `k`; `path` names the field in the error.
-pub fn check_k(lib: &Library, k: Order, path: &str) -> Result<Order, ApiError> {
-    lib.check_order(k)
-        .map(|()| k)
-        .map_err(|e| ApiError::invalid(path, e.message))
-}
-
-/// A request's `k`, or the library's default.
-pub fn prepare_k(lib: &Library, k: Option<&Value>) -> Result<Order, ApiError> {
-    let k = match k {
-        None => lib.default_k,
-        Some(v) => Order::from_json(v, "k")?,
-    };
-    check_k(lib, k, "k")
-}
-
-/// A request's policy subset as indices in library order.
-fn prepare_subset(lib: &Library, names: Option<&[String]>) -> Result<Option<Vec<usize>>, ApiError> {
-    let Some(names) = names else {
-        return Ok(None);
-    };
-    if names.is_empty() {
-        return Err(ApiError::invalid(
-            "policies",
-            "must name at least one policy (or be left out)",
-        ));
-    }
-    let mut idx = Vec::with_capacity(names.len());
-    for (i, name) in names.iter().enumerate() {
-        let p = lib.policy_by_name(name).ok_or_else(|| {
-            ApiError::invalid(format!("policies[{i}]"), format!("unknown policy {name:?}"))
-        })?;
-        if idx.contains(&p) {
-            return Err(ApiError::invalid(
-                format!("policies[{i}]"),
-                format!("policy {name:?} is listed twice"),
-            ));
-        }
-        idx.push(p);
-    }
-    idx.sort_unstable();
-    Ok(Some(idx))
-}
-
-/// The weights of `(discount, k)` on `loaded`, from the cache.
-fn cached_weights(
-    state: &AppState,
-    loaded: &LoadedLibrary,
-    k: Order,
-    discount: Discount,
-) -> Result<Arc<[f64]>, ApiError> {
-    let key = WeightKey {
-        library: loaded.uid,
-        k,
-        discount,
-    };
-    Ok(state.cache().get_or_compute(key, |d, k| {
-        loaded.lib.weights(d, k).map(without_trailing_zeros)
-    })?)
-}
-
-/// Weights with their trailing zeros dropped: a value is a dot product over
-/// the weights' length (see [`Library::value`]), so a horizon of T steps
-/// reads about 4T of the H timeline entries (past that its weights are
-/// exactly 0), not all of them.
-fn without_trailing_zeros(mut w: Vec<f64>) -> Vec<f64> {
-    let len = w.iter().rposition(|&x| x != 0.0).map_or(0, |i| i + 1);
-    w.truncate(len);
-    w
-}
-
-/// The decision at a resolved state, with cached weights.
-pub fn decide_prepared(
-    state: &AppState,
-    loaded: &LoadedLibrary,
-    s: usize,
-    k: Order,
-    discount: Discount,
-    subset: Option<&[usize]>,
-) -> Result<Decision, ApiError> {
-    let weights = cached_weights(state, loaded, k, discount)?;
-    let decision = loaded.lib.decide(s, k, &weights, subset);
-    loaded.decisions.record(decision.chosen);
-    Ok(decision)
-}
-
-/// Validates and answers one decide request.
-fn decide_request(
-    state: &AppState,
-    loaded: &LoadedLibrary,
-    req: &DecideRequest,
-) -> Result<Decision, ApiError> {
-    let lib = &loaded.lib;
-    let s = resolve_state(lib, &req.state)?;
-    let discount = Discount::from_json(&req.discount, "discount")?;
-    let k = prepare_k(lib, req.k.as_ref())?;
-    let subset = prepare_subset(lib, req.policies.as_deref())?;
-    decide_prepared(state, loaded, s, k, discount, subset.as_deref())
-}
-
-/// `POST /v1/libraries/{id}/decide`.
-pub async fn decide(
-    State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
-    JsonBody(req): JsonBody<DecideRequest>,
-) -> Result<Response, ApiError> {
-    let loaded = library(&state, &id)?;
-    if let Some(id) = &req.id {
-        check_id(id)?;
-    }
-    let decision = decide_request(&state, &loaded, &req)?;
-    let mut body = Vec::with_capacity(128 * (decision.values.len() + 1));
-    DecisionView::new(&loaded.lib, &decision, req.id.as_deref()).write_json(&mut body);
-    Ok(json_response(body))
-}
-
-/// A JSON body already written.
-pub fn json_response(body: Vec<u8>) -> Response {
-    let mut resp = Body::from(body).into_response();
-    resp.headers_mut().insert(
-        header::CONTENT_TYPE,
-        HeaderValue::from_static("application/json"),
-    );
-    resp
-}
-
-/// Batches with bodies at least this long are answered off the async
-/// threads (about 64 items).
-const BLOCKING_BATCH_BYTES: usize = 4096;
-
-/// `POST /v1/libraries/{id}/decide/batch`.
-pub async fn batch(
-    State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
-    JsonBytes(bytes): JsonBytes,
-) -> Result<Response, ApiError> {
-    let loaded = library(&state, &id)?;
-    let body = if bytes.len() >= BLOCKING_BATCH_BYTES {
-        let st = state.clone();
-        tokio::task::spawn_blocking(move || run_batch(&st, &loaded, &bytes))
-            .await
-            .map_err(|e| ApiError::Internal(format!("batch task failed: {e}")))??
-    } else {
-        run_batch(&state, &loaded, &bytes)?
-    };
-    Ok(json_response(body))
-}
-
 /// Deepest nesting of one batch item. The response wraps an echoed `id` in
 /// three more levels, and must stay readable by a JSON parser with the usual
 /// limit of 128 (the limit a whole batch body had when it was parsed as one).
 const MAX_ITEM_DEPTH: usize = 120;
-
-/// Checks an `id` before it is echoed: its text must read back in any JSON
-/// parser, and raw text lets through escapes that don't decode (a lone
-/// surrogate, `"\ud800"`), which a full parse refuses. Only text with an
-/// escape needs that parse.
-fn check_id(id: &RawValue) -> Result<(), ApiError> {
-    if id.get().contains('\\') {
-        serde_json::from_str::<Value>(id.get())
-            .map_err(|e| ApiError::invalid("id", e.to_string()))?;
-    }
-    Ok(())
-}
 
 /// Parses a value that is already known to be valid JSON text.
 fn reparse(raw: &RawValue, path: &str) -> Result<Value, ApiError> {
@@ -275,6 +96,8 @@ struct LastSpec<'a> {
 struct BatchScratch<'a> {
     last: Option<LastSpec<'a>>,
     decision: Decision,
+    /// The state `decision` was made at.
+    state: usize,
     /// Decisions per chosen policy, then those where none acted: counted
     /// here, added to the metrics once per batch.
     chosen: Vec<u64>,
@@ -287,7 +110,7 @@ fn decide_batch_item<'a>(
     req: &BatchItemRequest<'a>,
     scratch: &mut BatchScratch<'a>,
 ) -> Result<(), ApiError> {
-    let lib = &loaded.lib;
+    let lib = loaded.lib();
     let s = resolve_raw_state(lib, req.state)?;
     let (discount, k) = (req.discount.get(), req.k.map(RawValue::get));
     let last = match &mut scratch.last {
@@ -295,7 +118,7 @@ fn decide_batch_item<'a>(
         slot => {
             let parsed = Discount::from_json(&reparse(req.discount, "discount")?, "discount")?;
             let k_value = req.k.map(|k| reparse(k, "k")).transpose()?;
-            let order = prepare_k(lib, k_value.as_ref())?;
+            let order = resolve_k(lib, k_value.as_ref())?;
             let weights = cached_weights(state, loaded, order, parsed)?;
             slot.insert(LastSpec {
                 discount,
@@ -305,18 +128,20 @@ fn decide_batch_item<'a>(
             })
         }
     };
-    let subset = prepare_subset(lib, req.policies.as_deref())?;
-    lib.decide_into(
+    let subset = resolve_subset(lib, req.policies.as_deref())?;
+    decide_with(
+        loaded,
         s,
         last.order,
         &last.weights,
         subset.as_deref(),
         &mut scratch.decision,
     );
+    scratch.state = s;
     let slot = scratch
         .decision
         .chosen
-        .unwrap_or(lib.policies.len())
+        .unwrap_or(lib.policies().len())
         .min(scratch.chosen.len() - 1);
     scratch.chosen[slot] += 1;
     Ok(())
@@ -375,9 +200,7 @@ fn batch_item<'a>(
                 return write_item_error(out, &e.problem(), None);
             }
             match decide_batch_item(state, loaded, &req, scratch) {
-                Ok(()) => {
-                    DecisionView::new(&loaded.lib, &scratch.decision, req.id).write_json(out);
-                }
+                Ok(()) => write_decision(loaded, scratch.state, &scratch.decision, req.id, out),
                 Err(e) => write_item_error(out, &e.problem(), req.id),
             }
         }
@@ -389,7 +212,7 @@ fn batch_item<'a>(
 const MAX_BATCH_RESERVE: usize = 32 << 20;
 
 /// Parses and answers a whole batch body.
-fn run_batch(
+pub fn run_batch(
     state: &AppState,
     loaded: &Arc<LoadedLibrary>,
     body: &[u8],
@@ -402,16 +225,12 @@ fn run_batch(
             format!("{n} requests is more than the {MAX_BATCH_ITEMS} a batch may hold: split it"),
         ));
     }
-    let lib = &loaded.lib;
+    let lib = loaded.lib();
     let mut scratch = BatchScratch {
         last: None,
-        decision: Decision {
-            state: 0,
-            k: lib.default_k,
-            chosen: None,
-            values: Vec::with_capacity(lib.policies.len()),
-        },
-        chosen: vec![0; lib.policies.len() + 1],
+        decision: Decision::with_capacity(lib.default_k(), lib.policies().len()),
+        state: 0,
+        chosen: vec![0; lib.policies().len() + 1],
     };
     let mut out = Vec::with_capacity(1024);
     out.extend_from_slice(b"{\"results\":[");
@@ -429,6 +248,6 @@ fn run_batch(
         }
     }
     out.extend_from_slice(b"]}");
-    loaded.decisions.record_counts(&scratch.chosen);
+    loaded.decisions().record_counts(&scratch.chosen);
     Ok(out)
 }

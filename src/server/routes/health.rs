@@ -1,7 +1,7 @@
 //! `GET /healthz`, `GET /readyz` and `GET /openapi.json`.
 
-use super::error::ApiError;
-use super::state::AppState;
+use crate::server::error::ApiError;
+use crate::server::state::AppState;
 use axum::extract::State;
 use axum::Json;
 use serde_json::{json, Value};
@@ -21,7 +21,7 @@ pub async fn readyz(State(state): State<AppState>) -> Result<Json<Value>, ApiErr
     Ok(Json(json!({"status": "ready", "libraries": n})))
 }
 
-const OPENAPI_YAML: &str = include_str!("../../api/openapi.yaml");
+const OPENAPI_YAML: &str = include_str!("../../../api/openapi.yaml");
 
 /// The OpenAPI document as JSON, converted once.
 ///

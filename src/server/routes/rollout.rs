@@ -2,14 +2,13 @@
 //! the library's model, re-selecting the policy at every step under the
 //! shifted spec.
 
-use super::decide::{decide_prepared, prepare_k, resolve_state};
-use super::error::ApiError;
-use super::extract::{JsonBody, PathParam};
-use super::libraries::library;
-use super::rng::SplitMix64;
-use super::state::{AppState, LoadedLibrary};
 use crate::maths::discount::{Discount, Order};
-use crate::maths::policy::Action;
+use crate::maths::rng::SplitMix64;
+use crate::server::decision::{decide_at, resolve_k, resolve_state};
+use crate::server::error::ApiError;
+use crate::server::extract::{JsonBody, PathParam};
+use crate::server::registry::LoadedLibrary;
+use crate::server::state::AppState;
 use axum::extract::State;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
@@ -65,9 +64,9 @@ pub async fn rollout(
     PathParam(id): PathParam<String>,
     JsonBody(req): JsonBody<RolloutRequest>,
 ) -> Result<Response, ApiError> {
-    let loaded = library(&state, &id)?;
-    let lib = &loaded.lib;
-    if lib.model.is_none() {
+    let loaded = state.library(&id)?;
+    let lib = loaded.lib();
+    if lib.model().is_none() {
         return Err(ApiError::invalid(
             "",
             format!("library {id:?} has no model, so it cannot run rollouts: build it from an MDP file to include one"),
@@ -75,7 +74,7 @@ pub async fn rollout(
     }
     let start = resolve_state(lib, &req.state)?;
     let discount = Discount::from_json(&req.discount, "discount")?;
-    let k = prepare_k(lib, req.k.as_ref())?;
+    let k = resolve_k(lib, req.k.as_ref())?;
     let max_steps = match req.max_steps {
         Some(n) if n > MAX_ROLLOUT_STEPS => {
             return Err(ApiError::invalid(
@@ -84,7 +83,7 @@ pub async fn rollout(
             ))
         }
         Some(n) => n,
-        None => default_steps(&discount, lib.horizon),
+        None => default_steps(&discount, lib.horizon()),
     };
     let seed = req.seed.unwrap_or(0);
     let st = state.clone();
@@ -102,12 +101,12 @@ fn run(
     max_steps: u64,
     seed: u64,
 ) -> Result<Response, ApiError> {
-    let lib = &loaded.lib;
-    let Some(model) = lib.model.as_ref() else {
+    let lib = loaded.lib();
+    let Some(model) = lib.model() else {
         return Err(ApiError::invalid("", "this library has no model"));
     };
-    let mdp = &model.mdp;
-    let label = |s: usize| lib.states.get(s).map(String::as_str).unwrap_or("");
+    let mdp = model.mdp();
+    let label = |s: usize| lib.states().get(s).map(String::as_str).unwrap_or("");
     let mut rng = SplitMix64::new(seed);
     let mut s = start;
     let mut steps = Vec::new();
@@ -119,38 +118,21 @@ fn run(
             terminated = true;
             break;
         }
-        let decision = decide_prepared(state, loaded, s, k, discount.shifted(t), None)?;
-        let Some(policy) = decision.chosen.and_then(|p| lib.policies.get(p)) else {
+        let decision = decide_at(state, loaded, s, k, discount.shifted(t), None)?;
+        let Some(policy) = decision.chosen.and_then(|p| lib.policies().get(p)) else {
             break;
         };
-        let action = match policy.actions.get(s) {
-            Some(Action::Det(a)) => Some(*a),
-            Some(Action::Stochastic(dist)) => rng
-                .pick(dist.iter().map(|&(_, q)| q))
-                .and_then(|i| dist.get(i))
-                .map(|&(a, _)| a),
-            _ => None,
-        };
-        let Some(a) = action else { break };
-        let Some(outcomes) = mdp
-            .transitions
-            .get(s)
-            .and_then(|row| row.get(a))
-            .and_then(Option::as_ref)
-        else {
+        let Some(action) = policy.actions.get(s) else {
             break;
         };
-        let Some(o) = rng
-            .pick(outcomes.iter().map(|o| o.prob))
-            .and_then(|i| outcomes.get(i).copied())
-        else {
+        let Some((a, o)) = mdp.sample_step(s, action, &mut rng) else {
             break;
         };
         steps.push(Step {
             t,
             state: label(s),
             policy: &policy.name,
-            action: lib.actions.get(a).map(String::as_str).unwrap_or(""),
+            action: lib.actions().get(a).map(String::as_str).unwrap_or(""),
             reward: o.reward,
         });
         total += o.reward;

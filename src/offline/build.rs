@@ -3,7 +3,7 @@
 //! Data flows one way: MDP document → [`Mdp`] → policies → exact timelines and
 //! Laplace samples ([`evaluate`]) → [`Library`].
 
-use crate::library::{Library, Timelines};
+use crate::library::{Library, Numbers, Parts, DEFAULT_K, MAX_HORIZON};
 use crate::maths::discount::Order;
 use crate::maths::evaluate::{default_gammas, evaluate, parallel_map, PolicyEvaluation};
 use crate::maths::mdp::Mdp;
@@ -41,7 +41,7 @@ impl Default for BuildOptions {
             policies: None,
             gammas: DEFAULT_GAMMAS,
             horizon: DEFAULT_HORIZON,
-            k: Order::Post(30),
+            k: DEFAULT_K,
             timelines: true,
         }
     }
@@ -64,14 +64,10 @@ pub fn build(
             format!("must be in 1..={MAX_GAMMAS}, got {}", opts.gammas),
         ));
     }
-    if opts.horizon == 0 || opts.horizon > crate::library::MAX_HORIZON {
+    if opts.horizon == 0 || opts.horizon > MAX_HORIZON {
         return Err(InputError::new(
             "--horizon",
-            format!(
-                "must be in 1..={}, got {}",
-                crate::library::MAX_HORIZON,
-                opts.horizon
-            ),
+            format!("must be in 1..={MAX_HORIZON}, got {}", opts.horizon),
         ));
     }
     if !opts.timelines && opts.k == Order::Exact {
@@ -107,19 +103,20 @@ pub fn build(
         .and_then(Value::as_str)
         .unwrap_or_default()
         .to_string();
-    Library::from_parts(
+    Library::from_parts(Parts {
         name,
         description,
-        mdp.states.clone(),
-        mdp.actions.clone(),
+        states: mdp.states.clone(),
+        actions: mdp.actions.clone(),
         policies,
         gammas,
-        values,
-        opts.timelines.then_some(Timelines { horizon: h, g }),
-        Some(doc.clone()),
-        opts.k,
-        h,
-    )
+        values: Numbers::F64(values),
+        timelines: opts.timelines.then_some(Numbers::F64(g)),
+        model: Some(doc.clone()),
+        default_k: opts.k,
+        horizon: h,
+        precision: None,
+    })
 }
 
 /// The validated MDP of `doc` and the policies `spec` names (the MDP's

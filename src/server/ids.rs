@@ -1,8 +1,6 @@
-//! Unguessable ids; the seeded generator is [`crate::rng`].
+//! Unguessable ids (episodes); the seeded generator is [`crate::maths::rng`].
 
 use std::hash::{BuildHasher, Hasher};
-
-pub use crate::rng::SplitMix64;
 
 /// 128 bits from the process's randomly keyed hasher, as 32 hex digits:
 /// ids that a client cannot guess from another one.

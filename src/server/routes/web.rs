@@ -9,7 +9,7 @@ use axum::http::header;
 use axum::response::{IntoResponse, Response};
 
 /// The page (`web/index.html`).
-pub const INDEX_HTML: &str = include_str!("../../web/index.html");
+pub const INDEX_HTML: &str = include_str!("../../../web/index.html");
 
 /// `GET /`.
 pub async fn index() -> Response {

@@ -1,39 +1,24 @@
 //! `GET /v1/libraries`, `GET /v1/libraries/{id}`, the model and the timeline
 //! routes.
 
-use super::decide::check_k;
-use super::error::ApiError;
-use super::extract::{PathParam, QueryParams};
-use super::state::{AppState, LoadedLibrary};
-use crate::library::KJson;
+use crate::decision::KJson;
 use crate::maths::discount::Order;
+use crate::server::decision::check_k;
+use crate::server::error::ApiError;
+use crate::server::extract::{PathParam, QueryParams};
+use crate::server::registry::LoadedLibrary;
+use crate::server::state::AppState;
 use axum::extract::State;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
-use std::sync::Arc;
 
 /// Fewest and most points of a Post-k timeline.
 pub const TIMELINE_POINTS: std::ops::RangeInclusive<u32> = 2..=4096;
 /// Points of a Post-k timeline when the query gives none.
 pub const DEFAULT_TIMELINE_POINTS: u32 = 64;
 
-/// The library `id` of the registry in service now.
-///
-/// # Errors
-/// 503 before the libraries are loaded, 404 for an unknown id.
-pub fn library(state: &AppState, id: &str) -> Result<Arc<LoadedLibrary>, ApiError> {
-    if !state.is_ready() {
-        return Err(ApiError::NotReady);
-    }
-    state
-        .registry()
-        .get(id)
-        .cloned()
-        .ok_or_else(|| ApiError::UnknownLibrary(id.to_string()))
-}
-
-/// A library summary (contract §7).
+/// A library summary (reference §7).
 #[derive(Debug, Serialize)]
 pub struct Summary<'a> {
     id: &'a str,
@@ -50,18 +35,18 @@ pub struct Summary<'a> {
 }
 
 fn summary(l: &LoadedLibrary) -> Summary<'_> {
-    let lib = &l.lib;
+    let lib = l.lib();
     Summary {
-        id: &l.id,
-        name: &lib.name,
+        id: l.id(),
+        name: lib.name(),
         states: lib.n_states(),
-        policies: lib.policies.iter().map(|p| p.name.as_str()).collect(),
-        actions: &lib.actions,
-        gammas: lib.gammas.len(),
-        horizon: lib.horizon,
+        policies: lib.policies().iter().map(|p| p.name.as_str()).collect(),
+        actions: lib.actions(),
+        gammas: lib.gammas().len(),
+        horizon: lib.horizon(),
         timeline_source: if lib.is_exact() { "exact" } else { "laplace" },
-        has_model: lib.model.is_some(),
-        default_k: KJson(lib.default_k),
+        has_model: lib.model().is_some(),
+        default_k: KJson(lib.default_k()),
         max_k: lib.max_k(),
     }
 }
@@ -86,7 +71,7 @@ pub async fn get(
     State(state): State<AppState>,
     PathParam(id): PathParam<String>,
 ) -> Result<Response, ApiError> {
-    let loaded = library(&state, &id)?;
+    let loaded = state.library(&id)?;
     Ok(Json(summary(&loaded)).into_response())
 }
 
@@ -125,8 +110,8 @@ pub async fn timeline(
     PathParam(id): PathParam<String>,
     QueryParams(q): QueryParams<TimelineQuery>,
 ) -> Result<Response, ApiError> {
-    let loaded = library(&state, &id)?;
-    let lib = &loaded.lib;
+    let loaded = state.library(&id)?;
+    let lib = loaded.lib();
     let s = lib
         .resolve_state_text(&q.state)
         .ok_or_else(|| ApiError::invalid("state", format!("unknown state {:?}", q.state)))?;
@@ -134,7 +119,7 @@ pub async fn timeline(
         .policy_by_name(&q.policy)
         .ok_or_else(|| ApiError::invalid("policy", format!("unknown policy {:?}", q.policy)))?;
     let k = match &q.k {
-        None => lib.default_k,
+        None => lib.default_k(),
         Some(text) => Order::parse(text).map_err(|e| ApiError::invalid("k", e.message))?,
     };
     let k = check_k(lib, k, "k")?;
@@ -158,7 +143,7 @@ pub async fn timeline(
                     ),
                 ));
             }
-            let h = lib.horizon as f64;
+            let h = lib.horizon() as f64;
             let last = f64::from(n - 1);
             let tau: Vec<f64> = (0..n).map(|i| h.powf(f64::from(i) / last)).collect();
             let g = lib.post_timeline(s, p, k, &tau)?;
@@ -166,7 +151,7 @@ pub async fn timeline(
         }
     };
     let body = TimelineBody {
-        state: lib.states.get(s).map(String::as_str).unwrap_or(""),
+        state: lib.states().get(s).map(String::as_str).unwrap_or(""),
         policy: &q.policy,
         k: KJson(k),
         tau,
@@ -186,9 +171,9 @@ pub async fn model(
     State(state): State<AppState>,
     PathParam(id): PathParam<String>,
 ) -> Result<Response, ApiError> {
-    let loaded = library(&state, &id)?;
-    match &loaded.lib.model {
-        Some(model) => Ok(Json(&model.document).into_response()),
+    let loaded = state.library(&id)?;
+    match loaded.lib().model() {
+        Some(model) => Ok(Json(model.document()).into_response()),
         None => Err(ApiError::NoModel(id)),
     }
 }

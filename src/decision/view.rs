@@ -1,11 +1,12 @@
-//! The decision JSON of contract §7, written straight from a [`Decision`]
-//! and its library (no intermediate `Value`) by [`DecisionView::write_json`]:
-//! keys as literals, numbers and escapes by serde_json's own formatting. The
-//! service (decide, batch, episodes) and `fechner decide` print its bytes; a
-//! test holds them to a `json!` oracle built from the contract.
+//! The decision JSON of reference §7, written straight from a [`Decision`]
+//! and what describes its candidates (no intermediate `Value`) by
+//! [`DecisionView::write_json`]: keys as literals, numbers and escapes by
+//! serde_json's own formatting. The service (decide, batch, episodes) and
+//! `fechner decide` print its bytes; a test holds them to a `json!` oracle
+//! built from the reference.
 
 use super::jsontext::compact_json;
-use super::{Decision, Library};
+use super::{Decision, Describe};
 use crate::maths::discount::Order;
 use crate::maths::policy::Action;
 use serde::{Serialize, Serializer};
@@ -18,60 +19,58 @@ pub struct KJson(pub Order);
 impl Serialize for KJson {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         match self.0 {
-            Order::Post(k) => s.serialize_u32(k),
+            Order::Post(k) => s.serialize_u32(k.get()),
             Order::Exact => s.serialize_str("exact"),
         }
     }
 }
 
-/// The decision JSON of contract §7, borrowing from the library.
-pub struct DecisionView<'a> {
-    lib: &'a Library,
+/// The decision JSON of reference §7, borrowing from what describes it.
+pub struct DecisionView<'a, D: Describe> {
+    about: &'a D,
     decision: &'a Decision,
     id: Option<&'a RawValue>,
 }
 
-impl<'a> DecisionView<'a> {
-    /// The view of `decision` on `lib`, echoing `id` if given: the client's
-    /// JSON text as sent, less the whitespace between its tokens.
-    pub fn new(lib: &'a Library, decision: &'a Decision, id: Option<&'a RawValue>) -> Self {
-        DecisionView { lib, decision, id }
+impl<'a, D: Describe> DecisionView<'a, D> {
+    /// The view of `decision` on the candidates `about` describes, echoing
+    /// `id` if given: the client's JSON text as sent, less the whitespace
+    /// between its tokens.
+    pub fn new(about: &'a D, decision: &'a Decision, id: Option<&'a RawValue>) -> Self {
+        DecisionView {
+            about,
+            decision,
+            id,
+        }
     }
 }
 
-impl DecisionView<'_> {
+impl<D: Describe> DecisionView<'_, D> {
     /// Appends the decision JSON to `out`: the bytes `serde_json::to_vec`
     /// gives for this view.
     pub fn write_json(&self, out: &mut Vec<u8>) {
-        let (lib, d) = (self.lib, self.decision);
+        let (about, d) = (self.about, self.decision);
         let chosen = d.chosen;
+        let action_of = |p: usize| {
+            about
+                .action(p)
+                .and_then(Action::most_probable)
+                .and_then(|a| about.action_name(a))
+        };
         out.extend_from_slice(b"{\"state\":");
-        write_str(
-            out,
-            lib.states.get(d.state).map(String::as_str).unwrap_or(""),
-        );
+        write_str(out, about.subject());
         out.extend_from_slice(b",\"policy\":");
-        write_opt_str(
-            out,
-            chosen
-                .and_then(|p| lib.policies.get(p))
-                .map(|p| p.name.as_str()),
-        );
+        write_opt_str(out, chosen.map(|p| about.name(p)));
         out.extend_from_slice(b",\"action\":");
-        write_opt_str(
-            out,
-            chosen
-                .and_then(|p| action_at(lib, p, d.state))
-                .and_then(|a| action_name(lib, a.most_probable())),
-        );
+        write_opt_str(out, chosen.and_then(action_of));
         out.extend_from_slice(b",\"value\":");
-        match chosen.and_then(|p| d.values.iter().find(|(q, _)| *q == p)) {
-            Some(&(_, v)) => write_f64(out, v),
+        match d.chosen_value() {
+            Some(v) => write_f64(out, v),
             None => out.extend_from_slice(b"null"),
         }
         out.extend_from_slice(b",\"k\":");
         match d.k {
-            Order::Post(k) => write_u64(out, u64::from(k)),
+            Order::Post(k) => write_u64(out, u64::from(k.get())),
             Order::Exact => out.extend_from_slice(b"\"exact\""),
         }
         out.extend_from_slice(b",\"values\":[");
@@ -79,23 +78,19 @@ impl DecisionView<'_> {
             if i > 0 {
                 out.push(b',');
             }
-            let act = action_at(lib, p, d.state);
             out.extend_from_slice(b"{\"policy\":");
-            write_str(
-                out,
-                lib.policies.get(p).map(|p| p.name.as_str()).unwrap_or(""),
-            );
+            write_str(out, about.name(p));
             out.extend_from_slice(b",\"value\":");
             write_f64(out, value);
             out.extend_from_slice(b",\"action\":");
-            write_opt_str(out, act.and_then(|a| action_name(lib, a.most_probable())));
-            if let Some(Action::Stochastic(dist)) = act {
+            write_opt_str(out, action_of(p));
+            if let Some(Action::Stochastic(dist)) = about.action(p) {
                 out.extend_from_slice(b",\"action_probs\":{");
                 for (j, &(a, prob)) in dist.iter().enumerate() {
                     if j > 0 {
                         out.push(b',');
                     }
-                    write_str(out, lib.actions.get(a).map(String::as_str).unwrap_or(""));
+                    write_str(out, about.action_name(a).unwrap_or(""));
                     out.push(b':');
                     write_f64(out, prob);
                 }
@@ -119,7 +114,7 @@ fn write_serialized<T: Serialize + ?Sized>(out: &mut Vec<u8>, v: &T) {
 }
 
 /// A float as serde_json writes it (`null` if not finite).
-fn write_f64(out: &mut Vec<u8>, v: f64) {
+pub fn write_f64(out: &mut Vec<u8>, v: f64) {
     write_serialized(out, &v);
 }
 
@@ -146,12 +141,4 @@ fn write_opt_str(out: &mut Vec<u8>, s: Option<&str>) {
         Some(s) => write_str(out, s),
         None => out.extend_from_slice(b"null"),
     }
-}
-
-fn action_at(lib: &Library, policy: usize, state: usize) -> Option<&Action> {
-    lib.policies.get(policy)?.actions.get(state)
-}
-
-fn action_name(lib: &Library, action: Option<usize>) -> Option<&str> {
-    action.and_then(|a| lib.actions.get(a)).map(String::as_str)
 }

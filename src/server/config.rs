@@ -1,0 +1,154 @@
+//! The service's settings: [`ServeArgs`] (flags and environment, for
+//! `fechner serve`) yields a [`Config`]; every default is written once, here.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Default library directory (`--policies`).
+pub const DEFAULT_POLICIES_DIR: &str = "./policies";
+/// Default address (`--addr`).
+pub const DEFAULT_ADDR: &str = "127.0.0.1:8080";
+/// Default most live episodes (`--max-episodes`).
+pub const DEFAULT_MAX_EPISODES: usize = 100_000;
+/// Default seconds an episode may sit unused (`--episode-idle-timeout`).
+pub const DEFAULT_EPISODE_IDLE_SECS: u64 = 600;
+/// Default most cached weight vectors (`--weight-cache-entries`).
+pub const DEFAULT_WEIGHT_CACHE_ENTRIES: usize = 4096;
+/// Default seconds a request may take (`--request-timeout`).
+pub const DEFAULT_REQUEST_TIMEOUT_SECS: u64 = 10;
+/// Default largest body in bytes (`--body-limit`).
+pub const DEFAULT_BODY_LIMIT: usize = 1 << 20;
+/// Default largest decide/batch body in bytes (`--batch-body-limit`).
+pub const DEFAULT_BATCH_BODY_LIMIT: usize = 16 << 20;
+/// Requests in flight past which the service answers 503 (`--max-concurrent-requests`).
+pub const DEFAULT_MAX_CONCURRENT_REQUESTS: usize = 1024;
+/// Default seconds of the shutdown drain (`--shutdown-grace`).
+pub const DEFAULT_SHUTDOWN_GRACE_SECS: u64 = 10;
+
+/// Settings of the service.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// The library directory, re-read on reload.
+    pub policies_dir: PathBuf,
+    /// The admin token; `None` disables the admin routes (404).
+    pub admin_token: Option<String>,
+    /// Most live episodes; more are refused with 503.
+    pub max_episodes: usize,
+    /// An episode not stepped for this long is dropped.
+    pub episode_idle_timeout: Duration,
+    /// Most weight vectors cached.
+    pub weight_cache_entries: usize,
+    /// Longest a request may take before it is answered with 503.
+    pub request_timeout: Duration,
+    /// Largest body, in bytes, of every route but the batch one.
+    pub body_limit: usize,
+    /// Largest body, in bytes, of `decide/batch`.
+    pub batch_body_limit: usize,
+    /// Most requests answered at once on the `/v1` and `/admin` routes; past
+    /// it a request is refused at once with 503 and `Retry-After`. At least 1.
+    pub max_concurrent_requests: usize,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            policies_dir: PathBuf::from(DEFAULT_POLICIES_DIR),
+            admin_token: None,
+            max_episodes: DEFAULT_MAX_EPISODES,
+            episode_idle_timeout: Duration::from_secs(DEFAULT_EPISODE_IDLE_SECS),
+            weight_cache_entries: DEFAULT_WEIGHT_CACHE_ENTRIES,
+            request_timeout: Duration::from_secs(DEFAULT_REQUEST_TIMEOUT_SECS),
+            body_limit: DEFAULT_BODY_LIMIT,
+            batch_body_limit: DEFAULT_BATCH_BODY_LIMIT,
+            max_concurrent_requests: DEFAULT_MAX_CONCURRENT_REQUESTS,
+        }
+    }
+}
+
+impl Config {
+    /// The body limit of the route serving `path`.
+    pub fn body_limit_for(&self, path: &str) -> usize {
+        if path.ends_with("/decide/batch") {
+            self.batch_body_limit
+        } else {
+            self.body_limit
+        }
+    }
+}
+
+/// How `fechner serve` writes its log.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object per line.
+    Json,
+}
+
+/// `fechner serve`: settings from flags or the environment.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServeArgs {
+    /// Directory of library files (*.json, *.safetensors; id = file stem); the built-in reference library if it does not exist.
+    #[arg(long, env = "FECHNER_POLICIES", default_value = DEFAULT_POLICIES_DIR)]
+    pub policies: PathBuf,
+    /// Address to listen on (port 0 picks a free port).
+    #[arg(long, env = "FECHNER_ADDR", default_value = DEFAULT_ADDR)]
+    pub addr: String,
+    /// Bearer token for POST /admin/reload; the admin routes answer 404 without one.
+    #[arg(long, env = "FECHNER_ADMIN_TOKEN", hide_env_values = true)]
+    pub admin_token: Option<String>,
+    /// Log format; the level follows RUST_LOG (default info).
+    #[arg(long, env = "FECHNER_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
+    /// Most live episodes; more are refused with 503.
+    #[arg(long, env = "FECHNER_MAX_EPISODES", default_value_t = DEFAULT_MAX_EPISODES)]
+    pub max_episodes: usize,
+    /// Seconds an episode may sit unused before it is dropped.
+    #[arg(long, env = "FECHNER_EPISODE_IDLE_TIMEOUT", default_value_t = DEFAULT_EPISODE_IDLE_SECS)]
+    pub episode_idle_timeout: u64,
+    /// Most weight vectors (one per library, spec and k) kept in the cache.
+    #[arg(long, env = "FECHNER_WEIGHT_CACHE_ENTRIES", default_value_t = DEFAULT_WEIGHT_CACHE_ENTRIES)]
+    pub weight_cache_entries: usize,
+    /// Seconds a request may take before it is answered with 503.
+    #[arg(long, env = "FECHNER_REQUEST_TIMEOUT", default_value_t = DEFAULT_REQUEST_TIMEOUT_SECS)]
+    pub request_timeout: u64,
+    /// Largest request body in bytes (every route but decide/batch).
+    #[arg(long, env = "FECHNER_BODY_LIMIT", default_value_t = DEFAULT_BODY_LIMIT)]
+    pub body_limit: usize,
+    /// Largest decide/batch request body in bytes.
+    #[arg(long, env = "FECHNER_BATCH_BODY_LIMIT", default_value_t = DEFAULT_BATCH_BODY_LIMIT)]
+    pub batch_body_limit: usize,
+    /// Most requests in flight on the /v1 and /admin routes (at least 1); past it 503 with Retry-After.
+    #[arg(
+        long,
+        env = "FECHNER_MAX_CONCURRENT_REQUESTS",
+        default_value_t = DEFAULT_MAX_CONCURRENT_REQUESTS,
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..)
+    )]
+    pub max_concurrent_requests: usize,
+    /// Seconds requests in flight may take to finish after SIGTERM or Ctrl-C; then the process exits anyway.
+    #[arg(long, env = "FECHNER_SHUTDOWN_GRACE", default_value_t = DEFAULT_SHUTDOWN_GRACE_SECS)]
+    pub shutdown_grace: u64,
+}
+
+impl ServeArgs {
+    /// The service settings these arguments give.
+    pub fn config(&self) -> Config {
+        Config {
+            policies_dir: self.policies.clone(),
+            admin_token: self.admin_token.clone().filter(|t| !t.is_empty()),
+            max_episodes: self.max_episodes,
+            episode_idle_timeout: Duration::from_secs(self.episode_idle_timeout),
+            weight_cache_entries: self.weight_cache_entries,
+            request_timeout: Duration::from_secs(self.request_timeout),
+            body_limit: self.body_limit,
+            batch_body_limit: self.batch_body_limit,
+            max_concurrent_requests: self.max_concurrent_requests,
+        }
+    }
+
+    /// How long requests in flight may take to finish after a stop signal.
+    pub fn shutdown_grace(&self) -> Duration {
+        Duration::from_secs(self.shutdown_grace)
+    }
+}
