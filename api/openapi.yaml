@@ -26,6 +26,9 @@ info:
 
     Errors are RFC 9457 problem details (`application/problem+json`). Every response carries
     an `x-request-id` header: the client's own, if the request had one.
+
+    The maths and formats behind these operations (discount specs, the order k, libraries, MDP
+    documents, how episodes shift a spec) are in the repository's `docs/reference.md`.
   license:
     name: MIT OR Apache-2.0
     identifier: MIT OR Apache-2.0
@@ -1148,7 +1151,7 @@ components:
     Model:
       type: object
       description: |
-        An MDP document (SPEC §4), free-form here: a gridworld has a `gridworld` object with
+        An MDP document (docs/reference.md §4), free-form here: a gridworld has a `gridworld` object with
         `map` (rows of `.` free, `#` wall, `S` start, any other character a reward key),
         `rewards` (key → reward), `slip` and `step_reward`; a general MDP has `actions`,
         `start`, `transitions` and perhaps `policies`.

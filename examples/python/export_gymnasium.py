@@ -1,5 +1,6 @@
-"""Export gymnasium toy-text environments as fechner MDP files (contract
-section 4, the general form), from their exact model `env.unwrapped.P`.
+"""Export gymnasium toy-text environments as fechner MDP files
+(docs/reference.md section 4, the general form), from their exact model
+`env.unwrapped.P`.
 
     python export_gymnasium.py OUTDIR [ENV ...]
 

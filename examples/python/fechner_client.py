@@ -1,4 +1,5 @@
-"""A small client for the fechner decision service (HTTP/JSON, contract section 7).
+"""A small client for the fechner decision service (HTTP/JSON,
+docs/reference.md section 7).
 
     from fechner_client import Fechner
     svc = Fechner("http://127.0.0.1:8080")

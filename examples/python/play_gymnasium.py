@@ -1,7 +1,7 @@
 """Play a real gymnasium environment with a fechner service choosing every
 action (dynamic policy selection with a shrinking horizon: the episode
-endpoints of contract section 7), and compare the return with the exact
-finite-horizon optimum of the same MDP.
+endpoints of docs/reference.md section 7), and compare the return with the
+exact finite-horizon optimum of the same MDP.
 
     python play_gymnasium.py --mdp frozenlake.mdp.json --library frozenlake \
         --env frozenlake --horizon 20 --episodes 500 [--url URL] [--check]
@@ -39,7 +39,8 @@ from fechner_client import Fechner
 
 def load_mdp(path: str):
     """States, actions, and outcomes[s][a] = [(p, s2, r, done)] (indices);
-    a missing action is None. Terminal states as in contract section 4."""
+    a missing action is None. Terminal states as in docs/reference.md
+    section 4."""
     with open(path) as f:
         doc = json.load(f)
     actions = doc["actions"]
