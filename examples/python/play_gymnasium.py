@@ -1,7 +1,7 @@
 """Play a real gymnasium environment with a fechner service choosing every
-action (dynamic policy selection with a shrinking horizon: the episode
-endpoints of contract section 7), and compare the return with the exact
-finite-horizon optimum of the same MDP.
+action (dynamic policy selection with a shrinking horizon: `fechner.gym.Agent`
+over the episode endpoints of contract section 7), and compare the return with
+the exact finite-horizon optimum of the same MDP.
 
     python play_gymnasium.py --mdp frozenlake.mdp.json --library frozenlake \
         --env frozenlake --horizon 20 --episodes 500 [--url URL] [--check]
@@ -33,8 +33,8 @@ import math
 import sys
 import warnings
 
-from export_gymnasium import ENVS, make
-from fechner_client import Fechner
+import fechner
+from fechner.gym import TOY_TEXT, Agent, make
 
 
 def load_mdp(path: str):
@@ -99,50 +99,21 @@ def optimum(rows, terminal, horizon):
     return v
 
 
-def agent_value(svc, lib, states, actions, rows, terminal, horizon, k):
+def agent_value(client, lib, states, actions, rows, terminal, horizon, k):
     """The agent's exact expected return within H steps from every state:
     the recursion with the service's decision at each (remaining horizon,
     state), asked with decide/batch."""
     live = [s for s in range(len(rows)) if not terminal[s]]
     v = [0.0] * len(rows)
     for remaining in range(1, horizon + 1):
-        results = svc.decide_batch(
-            lib,
-            [
-                {"state": states[s], "discount": {"kind": "horizon", "steps": remaining}, "k": k}
-                for s in live
-            ],
-        )
+        batch = client.decide_batch(lib, [states[s] for s in live], fechner.horizon(remaining), k)
         chosen = {}
-        for s, res in zip(live, results):
-            if "error" in res:
-                raise SystemExit(f"decide/batch failed at state {states[s]}: {res['error']}")
-            a = res["action"]
-            chosen[s] = None if a is None else actions.index(a)
+        for s, res in zip(live, batch):
+            if isinstance(res, fechner.BatchError):
+                raise SystemExit(f"decide/batch failed at state {states[s]}: {res.error}")
+            chosen[s] = None if res.action is None else actions.index(res.action)
         v = backup(rows, terminal, v, lambda s, _q: chosen.get(s))
     return v
-
-
-def play(svc, lib, env, actions, horizon, k, seed):
-    """One episode in the real environment; returns (start state, return)."""
-    obs, _ = env.reset(seed=seed)
-    start = int(obs)
-    total = 0.0
-    ep = svc.start_episode(lib, str(start), {"kind": "horizon", "steps": horizon}, k)
-    try:
-        decision = ep["decision"]
-        for _t in range(horizon):
-            name = decision["action"]
-            if name is None:  # no policy of the library acts here
-                break
-            obs, reward, terminated, truncated, _ = env.step(actions.index(name))
-            total += float(reward)
-            if terminated or truncated:
-                break
-            decision = svc.step_episode(ep["episode"], str(int(obs)))["decision"]
-    finally:
-        svc.delete_episode(ep["episode"])
-    return start, total
 
 
 def main(argv=None) -> int:
@@ -150,7 +121,7 @@ def main(argv=None) -> int:
     ap.add_argument("--url", default="http://127.0.0.1:8080")
     ap.add_argument("--mdp", required=True, help="the exported MDP file")
     ap.add_argument("--library", required=True, help="the library id on the service")
-    ap.add_argument("--env", required=True, choices=list(ENVS))
+    ap.add_argument("--env", required=True, choices=list(TOY_TEXT))
     ap.add_argument("--horizon", type=int, default=20)
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0, help="episode i resets with seed + i")
@@ -160,32 +131,34 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     k = a.k if a.k == "exact" else int(a.k)
 
-    svc = Fechner(a.url)
+    client = fechner.Client(a.url)
     _doc, states, actions, rows, terminal = load_mdp(a.mdp)
     index = {s: i for i, s in enumerate(states)}
-    ids, kwargs = ENVS[a.env]
-    env_id, env = make(ids, **kwargs)
+    kwargs = TOY_TEXT[a.env][1]
+    env_id, env = make(a.env)
 
     v_opt = optimum(rows, terminal, a.horizon)
-    v_agent = agent_value(svc, a.library, states, actions, rows, terminal, a.horizon, k)
+    v_agent = agent_value(client, a.library, states, actions, rows, terminal, a.horizon, k)
 
+    # The spec at step 0; the service shifts it to H − t at step t.
+    agent = Agent(client, a.library, fechner.horizon(a.horizon), k, actions=actions)
     returns, opt, expected = [], [], []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for i in range(a.episodes):
-            start, ret = play(svc, a.library, env, actions, a.horizon, k, a.seed + i)
-            returns.append(ret)
-            opt.append(v_opt[index[str(start)]])
-            expected.append(v_agent[index[str(start)]])
+            start = str(int(env.reset(seed=a.seed + i)[0]))
+            played = agent.play(env, seed=a.seed + i, max_steps=a.horizon)
+            returns.append(played.total_reward)
+            opt.append(v_opt[index[start]])
+            expected.append(v_agent[index[start]])
     n = len(returns)
     mean = sum(returns) / n
     var = sum((x - mean) ** 2 for x in returns) / max(n - 1, 1)
     se = math.sqrt(var / n)
     mean_opt = sum(opt) / n
     mean_exp = sum(expected) / n
-    start_decision = svc.decide(
-        a.library, states[index[str(env.reset(seed=a.seed)[0])]],
-        {"kind": "horizon", "steps": a.horizon}, k,
+    start_decision = client.decide(
+        a.library, states[index[str(int(env.reset(seed=a.seed)[0]))]], fechner.horizon(a.horizon), k
     )
     report = {
         "env": env_id,
@@ -198,7 +171,7 @@ def main(argv=None) -> int:
         "standard_error": se,
         "agent_expected_return": mean_exp,
         "optimum_expected_return": mean_opt,
-        "policies_at_first_start": {v["policy"]: v["value"] for v in start_decision["values"]},
+        "policies_at_first_start": {v.policy: v.value for v in start_decision.values},
     }
     print(f"{env_id} {kwargs}, horizon {a.horizon}, k = {k}, {n} episodes (seeds {a.seed}..{a.seed + n - 1})")
     print(f"  agent, played:        mean return {mean:.4f} ± {se:.4f} (standard error)")

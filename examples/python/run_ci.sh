@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The Python client against the real service: export FrozenLake from
-# gymnasium, build a library from it, serve it on a free port, and let the
-# agent play the real environment for a bounded number of episodes; fails
+# The fechner package's gymnasium agent against the real service: export
+# FrozenLake from gymnasium, build a library from it, serve it on a free port,
+# and let the agent play the real environment for a bounded number of episodes
+# (examples/python/play_gymnasium.py, the package installed from python/); fails
 # unless the agent's measured return agrees with its exact expected return
 # and that return does not exceed the finite-horizon optimum.
 #
@@ -31,12 +32,12 @@ cleanup() {
 }
 trap cleanup EXIT
 
-echo "== venv and requirements"
+echo "== venv and the fechner package (python/, with the gymnasium extra)"
 venv="${VENV:-$work/venv}"
 if [ ! -x "$venv/bin/python" ]; then
   "$python" -m venv "$venv"
 fi
-"$venv/bin/pip" install --quiet --disable-pip-version-check -r "$here/requirements.txt"
+"$venv/bin/pip" install --quiet --disable-pip-version-check "$root/python[gymnasium]"
 py="$venv/bin/python"
 
 echo "== export FrozenLake-v1 (is_slippery=True) and build its library"
