@@ -55,8 +55,9 @@ case "$installed" in
   *) echo "python/ci.sh: fechner imported from $installed, not from the venv" >&2; exit 1 ;;
 esac
 
-echo "== mypy --strict on the installed package"
+echo "== mypy --strict on the installed package, and on the tests that use it as a user would"
 (cd "$work" && "$work/venv/bin/mypy" --strict --cache-dir "$work/mypy-cache" -p fechner)
+(cd "$work" && "$work/venv/bin/mypy" --strict --cache-dir "$work/mypy-cache" "$here/tests")
 
 echo "== pytest against $bin"
 # From outside the source tree, so that only the installed package can be imported.

@@ -182,7 +182,22 @@ class HeldSlot:
             "content-length: 1000\r\n\r\n{".encode()
         )
         self._released = False
-        time.sleep(0.2)  # let the server take the request in
+        self._wait_held(addr)
+
+    @staticmethod
+    def _wait_held(addr: str, timeout: float = 10.0) -> None:
+        """Waits until the server refuses another request for want of a slot (probing a
+        route the tests do not count, ``GET /v1/libraries/{id}/model``)."""
+        deadline = time.monotonic() + timeout
+        with fechner.Client(f"http://{addr}", retry=fechner.NO_RETRY) as probe:
+            while True:
+                try:
+                    probe.model("fig5")
+                except fechner.Unavailable:
+                    return
+                if time.monotonic() > deadline:
+                    raise AssertionError("the held request never took the server's slot")
+                time.sleep(0.02)
 
     def release(self) -> None:
         """Drops the held request (the server answers it 400 and frees its slot)."""

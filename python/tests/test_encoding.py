@@ -4,6 +4,7 @@ inputs, observations, and the bodies of the routes the server is gaining."""
 from __future__ import annotations
 
 import json
+from typing import Any
 
 import numpy as np
 import pytest
@@ -15,7 +16,7 @@ from fechner.models import ValueDecision
 H20 = fechner.horizon(20)
 
 
-def body(call: _calls.Call[object]) -> object:
+def body(call: _calls.Call[Any]) -> Any:
     content = call.content()
     assert content is not None
     return json.loads(content)
@@ -48,7 +49,7 @@ def test_batch_of_observations_is_one_field_per_item() -> None:
                      {"observation": [4.0, 5.0], "discount": dict(H20)}]
     }
     calls = _calls.decide_batch("cartpole", np.zeros((25_000, 2)), H20)
-    assert [len(body(c)["requests"]) for c in calls] == [10_000, 10_000, 5_000]  # type: ignore[index]
+    assert [len(body(c)["requests"]) for c in calls] == [10_000, 10_000, 5_000]
 
 
 def test_timeline_of_an_observation_is_a_post() -> None:
@@ -79,7 +80,7 @@ def test_weights_and_inline_bodies() -> None:
                    "values": [[1.0] * 3] * 2, "names": ["a", "b"]}
     many = _calls.decide_values_batch(gammas, np.ones((4, 2, 3)), H20, "exact")
     assert many.path == "/v1/decide/batch"
-    assert np.asarray(body(many)[_calls.VALUES_BATCH_FIELD]).shape == (4, 2, 3)  # type: ignore[index]
+    assert np.asarray(body(many)[_calls.VALUES_BATCH_FIELD]).shape == (4, 2, 3)
     with pytest.raises(ValueError, match="shape"):
         _calls.decide_values(gammas, np.ones((2, 4)), H20)
     with pytest.raises(ValueError, match="precision"):

@@ -50,7 +50,7 @@ def one_slot(start_server) -> Server:  # type: ignore[no-untyped-def]
 
 def test_overload_is_retried_until_the_slot_is_free(one_slot: Server) -> None:
     held = HeldSlot(one_slot.addr)
-    timer = held.release_after(0.3)
+    timer = held.release_after(0.6)
     try:
         with one_slot.client(retry=FAST) as c:
             start = time.monotonic()
@@ -127,7 +127,7 @@ def test_async_overload_is_retried(one_slot: Server) -> None:
             return await c.decide("fig5", "0,0", H20)
 
     held = HeldSlot(one_slot.addr)
-    timer = held.release_after(0.3)
+    timer = held.release_after(0.6)
     try:
         d = asyncio.run(main())
     finally:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Generic, Literal, TypeVar, Union
+from typing import Any, Generic, Literal, SupportsFloat, TypeVar, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -391,13 +391,13 @@ class Transition:
     """The state (label or index) or observation before."""
     a: Any
     """The action taken (name or index)."""
-    r: float
-    """The reward."""
+    r: SupportsFloat
+    """The reward (a Python or numpy number)."""
     s2: Any
     """The state or observation after."""
-    done: bool
+    done: bool | np.bool_
     """Whether ``s2`` ends the episode."""
-    prob: float | None = None
+    prob: SupportsFloat | None = None
     """The probability with which the behaviour policy took ``a`` (for off-policy corrections)."""
 
     def to_json(self) -> dict[str, Any]:
