@@ -45,6 +45,20 @@ if ! grep -q '/tests/test_client.py$' "$work/sdist.txt"; then
   exit 1
 fi
 
+echo "== the wheel without extras: httpx and numpy only"
+"$work/build-venv/bin/pip" install "${pip_quiet[@]}" "$wheel"
+(cd "$work" && "$work/build-venv/bin/python" -c '
+import sys, fechner
+assert "gymnasium" not in sys.modules, "import fechner pulled in gymnasium"
+try:
+    import fechner.gym
+except ImportError as e:
+    assert "fechner[gymnasium]" in str(e), e
+else:
+    raise AssertionError("fechner.gym imported without gymnasium installed")
+print("import fechner", fechner.__version__, "without gymnasium: ok")
+')
+
 echo "== install the wheel with the gymnasium extra (second fresh venv)"
 "$python" -m venv "$work/venv"
 py="$work/venv/bin/python"

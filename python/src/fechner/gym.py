@@ -29,8 +29,15 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
+
+try:
+    import gymnasium as gym
+except ImportError as e:  # pragma: no cover - depends on the installed extras
+    raise ImportError(
+        'fechner.gym needs gymnasium: pip install "fechner[gymnasium]" '
+        '(or "./python[gymnasium]" from a checkout)'
+    ) from e
 
 from .client import Client, Episode
 from .discount import Spec
