@@ -1,4 +1,4 @@
-//! Discount specs (contract §3): parsed from JSON into a validated type.
+//! Discount specs (reference §3): parsed from JSON into a validated type.
 //!
 //! A [`Discount`] that exists is valid; [`Discount::shifted`] moves it along
 //! an episode (Algorithm 1) and never fails. [`Order`] is the Post order `k`.
@@ -85,7 +85,7 @@ impl std::fmt::Display for PostK {
     }
 }
 
-/// A discount function `f(τ*) ≥ 0` of contract §3, valid by construction.
+/// A discount function `f(τ*) ≥ 0` of reference §3, valid by construction.
 ///
 /// Time-anchored parts (`steps`, window bounds, piecewise points, deadlines)
 /// are stored as `f64` because shifting may take them below zero; the parser
@@ -343,7 +343,7 @@ impl Discount {
         }
     }
 
-    /// Parses and validates a spec of contract §3. `path` names `v` in error
+    /// Parses and validates a spec of reference §3. `path` names `v` in error
     /// paths (e.g. `"discount"` gives `discount.terms[1].discount.rate`).
     ///
     /// Strict: unknown kinds and fields, missing required fields, wrong JSON
@@ -628,7 +628,7 @@ impl Discount {
     }
 
     /// The spec in force `t` steps later, `f_t(τ*) = f(τ* + t)` for the
-    /// time-anchored parts (contract §3): horizon steps `max(T − t, 0)`;
+    /// time-anchored parts (reference §3): horizon steps `max(T − t, 0)`;
     /// window bounds `max(a − t, 0)` and `b − t` (zero weight once `b − t ≤
     /// 0`); piecewise points move left by t (τ* may become negative; f is
     /// still held before the first point); deadlines `max(D − t, 0)`;

@@ -1,5 +1,5 @@
 //! Exact timelines `g(τ)`, τ = 1..H, and Laplace samples `V_γ` of a policy on
-//! an MDP (contract §2).
+//! an MDP (reference §2).
 
 use super::mdp::Mdp;
 use super::policy::{Action, Policy};

@@ -1,10 +1,10 @@
 //! Inversion of Laplace samples: values and Post-k timelines of a
-//! Laplace-only library from its `V_γ` on its own γ grid (contract §2, §5).
+//! Laplace-only library from its `V_γ` on its own γ grid (reference §2, §5).
 //!
 //! # The fit (the default method)
 //!
 //! Every answer of a library is a linear functional of the exact timeline,
-//! `Σ_{τ=1}^{H} g(τ)·w(τ)`: `w = F_k` for a value (contract §2), `w =
+//! `Σ_{τ=1}^{H} g(τ)·w(τ)`: `w = F_k` for a value (reference §2), `w =
 //! Φ_k(·, τ*)` for one point of the Post-k timeline. The samples only give
 //! `V_j = Σ_τ γ_j^{τ−1} g(τ)`, so we look for coefficients `c` with
 //!

@@ -1,4 +1,4 @@
-//! MDPs (contract §4): the gridworld form and the general, gymnasium-shaped
+//! MDPs (reference §4): the gridworld form and the general, gymnasium-shaped
 //! form, parsed from JSON into one validated model.
 
 use super::policy::{Action, Policy};

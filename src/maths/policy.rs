@@ -1,4 +1,4 @@
-//! Policies a library is built with (contract §4): `goals`, `optimal:γ,…`
+//! Policies a library is built with (reference §4): `goals`, `optimal:γ,…`
 //! and `explicit`.
 
 use super::evaluate::parallel_map;

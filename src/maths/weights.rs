@@ -1,5 +1,5 @@
 //! Post-k weights: `F_k(τ) = E[f(τ/U)]`, `U ~ Gamma(shape k, rate k)`
-//! (contract §2), so that `V_{f,k}(s) = Σ_τ g(τ) F_k(τ)`; and the impulse
+//! (reference §2), so that `V_{f,k}(s) = Σ_τ g(τ) F_k(τ)`; and the impulse
 //! response `Φ_k(τ, τ*)` that gives the Post-k timeline.
 //!
 //! Methods, with `T* = τ/U` the distorted arrival time and
@@ -453,7 +453,7 @@ const CANCELLATION_RISK: f64 = 1e3;
 /// to rounding).
 const NARROW_PIECE: f64 = 4.0;
 
-/// Piecewise weights: the pieces of contract §3 cut to `(0, end]`, each
+/// Piecewise weights: the pieces of reference §3 cut to `(0, end]`, each
 /// integrated in closed form (see the module notes), narrow ones directly.
 fn piecewise_into(points: &[(f64, f64)], end: f64, k: u32, out: &mut [f64]) {
     out.fill(0.0);

@@ -46,7 +46,7 @@ const LIB: &str = "fig5";
 const STARTUP: Duration = Duration::from_secs(60);
 const SCRIPT_TIMEOUT: Duration = Duration::from_secs(60);
 
-/// Slack of the tie rule of contract §4.
+/// Slack of the tie rule of reference §4.
 const TIE_RELATIVE: f64 = 1e-9;
 
 fn root() -> PathBuf {
@@ -388,7 +388,7 @@ fn strings(v: &Value) -> Vec<String> {
 }
 
 /// `values` follows the library's policy order (only `subset`, if given), and the chosen
-/// policy is the first of largest value among those that act (contract §4 and §7).
+/// policy is the first of largest value among those that act (reference §4 and §7).
 fn check_decision(d: &Value, policies: &[String], subset: Option<&[&str]>) {
     let names: Vec<&str> = d["values"]
         .as_array()

@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 
 const DEMO_MDP: &str = r#"{"name": "demo", "gridworld": {"map": ["S....", ".#..A", "....B"], "rewards": {"A": 1.0, "B": 2.0}, "slip": 0.0, "step_reward": 0.0}}"#;
 
-/// Tolerance on values compared with the demo vectors (contract §8 for M ≤ 2).
+/// Tolerance on values compared with the demo vectors (reference §8 for M ≤ 2).
 const VALUE_TOLERANCE: f64 = 1e-6 * 2.0 + 1e-9;
 
 fn fechner(args: &[&str]) -> Output {

@@ -217,7 +217,7 @@ fn decision_values_are_weighted_sums() {
     }
 }
 
-/// The decision of contract §7 built as a `json!` value in the contract's
+/// The decision of reference §7 built as a `json!` value in the reference's
 /// key order and written by serde_json's generic path, with the echoed id
 /// (given already compacted) appended as raw text: the oracle of
 /// `DecisionView::write_json`.

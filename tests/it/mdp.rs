@@ -1,4 +1,4 @@
-//! MDP parsing, policies and exact evaluation (contract §2 and §4), checked
+//! MDP parsing, policies and exact evaluation (reference §2 and §4), checked
 //! against the demo gridworld vectors and against slow, obviously correct
 //! dense computations.
 

@@ -1,4 +1,4 @@
-//! The HTTP service against contract §7: every endpoint, every error status.
+//! The HTTP service against reference §7: every endpoint, every error status.
 
 use crate::support::{spawn_app, spawn_app_with, spawn_state, Reply, TestApp, ADMIN_TOKEN};
 use fechner::server::{app, AppState, Config};

@@ -1,12 +1,12 @@
 //! Post-k weights against independent values: the stored vectors, the
-//! paper's figures (contract §9), a slow quadrature oracle, and properties.
+//! paper's figures (reference §9), a slow quadrature oracle, and properties.
 
 use crate::support::post;
 use fechner::maths::discount::{Discount, Order};
 use fechner::maths::weights::{impulse_response, post_timeline, weights};
 use serde_json::{json, Value};
 
-/// Contract §9: `tests/data/weights.json` is compared within 1e-9 absolute.
+/// Reference §9: `tests/data/weights.json` is compared within 1e-9 absolute.
 const VECTOR_TOL: f64 = 1e-9;
 
 fn spec(v: Value) -> Discount {
@@ -59,14 +59,14 @@ fn stored_vectors_within_tolerance() {
 }
 
 // ---------------------------------------------------------------------------
-// Contract §9 reference figures.
+// Reference §9 reference figures.
 
 /// Half a unit in the 8th decimal: the figures of §9 are quoted to 8 digits.
 const EIGHT_DIGITS: f64 = 0.5e-8;
 
 #[test]
 fn lemma_one_figures() {
-    // Contract §9 (paper Lemma 1), T = 40.
+    // Reference §9 (paper Lemma 1), T = 40.
     let d = spec(json!({"kind": "horizon", "steps": 40}));
     let w30 = weights(&d, post(30), 100);
     assert!(
@@ -98,7 +98,7 @@ fn lemma_one_figures() {
 
 #[test]
 fn hyperbolic_impulse_figures() {
-    // Contract §9: hyperbolic rate 0.2, power 1, reward at τ = 25.
+    // Reference §9: hyperbolic rate 0.2, power 1, reward at τ = 25.
     let d = spec(json!({"kind": "hyperbolic", "rate": 0.2, "power": 1}));
     for (k, want) in [(10, 0.164_407_82), (30, 0.165_901_42), (80, 0.166_378_22)] {
         let w = weights(&d, post(k), 25);
@@ -346,7 +346,7 @@ fn large_k_approaches_exact_within_a_taylor_bound() {
 // ---------------------------------------------------------------------------
 // A slow, direct oracle: F_k(τ) = ∫ f(τ e^{−v}) p_V(v) dv by composite
 // Simpson on a fine grid in v = ln u, split at every kink of f, with f
-// evaluated from the definitions of contract §3 and
+// evaluated from the definitions of reference §3 and
 // p_V(v) = k^k/(k−1)!·e^{kv − k e^v} (ln (k−1)! by summing logs).
 
 /// Agreement required between the fast weights and the oracle.
