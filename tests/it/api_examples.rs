@@ -4,6 +4,7 @@
 //! scripts of `api/examples/` all run; and `GET /openapi.json` is the YAML document.
 
 use crate::support::binary::Server;
+use crate::support::tolerance::TIE_RELATIVE;
 
 use crate::support::schema::{json_eq, Validator};
 use reqwest::Method;
@@ -45,9 +46,6 @@ const LIB: &str = "fig5";
 /// How long the server may take to print its address, and a script to run.
 const STARTUP: Duration = Duration::from_secs(60);
 const SCRIPT_TIMEOUT: Duration = Duration::from_secs(60);
-
-/// Slack of the tie rule of reference §4.
-const TIE_RELATIVE: f64 = 1e-9;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -1,14 +1,12 @@
 //! The real `fechner` binary: `build` and `decide`, their output and every
 //! error path (exit status 2 for bad input, 1 for anything else).
 
+use crate::support::tolerance::DEMO_VALUE_TOL;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 const DEMO_MDP: &str = r#"{"name": "demo", "gridworld": {"map": ["S....", ".#..A", "....B"], "rewards": {"A": 1.0, "B": 2.0}, "slip": 0.0, "step_reward": 0.0}}"#;
-
-/// Tolerance on values compared with the demo vectors (reference §8 for M ≤ 2).
-const VALUE_TOLERANCE: f64 = 1e-6 * 2.0 + 1e-9;
 
 fn fechner(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_fechner"))
@@ -89,7 +87,7 @@ fn build_and_decide_match_the_demo_vectors() {
             let want = d["values"][name].as_f64().unwrap();
             let have = v["value"].as_f64().unwrap();
             assert!(
-                (want - have).abs() <= VALUE_TOLERANCE,
+                (want - have).abs() <= DEMO_VALUE_TOL,
                 "{name}: {have} vs {want} for {d}"
             );
         }

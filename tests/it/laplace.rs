@@ -3,6 +3,9 @@
 //! ones, the max_k refusals, irregular and extreme grids.
 
 use crate::support::post;
+use crate::support::tolerance::{
+    LAPLACE_TIMELINE_TOL, LAPLACE_VALUE_TOL, TARGET_AGREEMENT, TARGET_VALUE_ERROR,
+};
 use fechner::library::Library;
 use fechner::maths::discount::{Discount, Order, PostK};
 use fechner::maths::evaluate::default_gammas;
@@ -12,16 +15,6 @@ use fechner::maths::weights::{impulse_response, post_timeline, weights};
 use fechner::offline::build::{build, BuildOptions};
 use fechner::offline::fidelity::{fidelity, twin, FidelityOptions};
 use serde_json::Value;
-
-/// Largest error of a value, as a fraction of the reward mass, for exact
-/// samples at k ≤ 10 on the default grid (measured: below 1e-5).
-const VALUE_TOLERANCE: f64 = 1e-4;
-/// Largest error of one point of a Post-k timeline (k ≤ 10), as a fraction
-/// of the largest value of the exact Post-k timeline.
-const TIMELINE_TOLERANCE: f64 = 1e-3;
-/// The fidelity targets of the issue: k ≤ 10, exact samples.
-const TARGET_VALUE_ERROR: f64 = 5e-3;
-const TARGET_AGREEMENT: f64 = 0.95;
 
 fn specs() -> Vec<Discount> {
     let mut out: Vec<Discount> = [1.0, 3.0, 10.0, 25.0, 40.0, 100.0]
@@ -77,7 +70,7 @@ fn check_timeline(gammas: &[f64], horizon: usize, g: &[f64], ks: &[u32], what: &
             let exact = dot(g, &f);
             let got = dot(&inv.fit(k, &f), &v);
             assert!(
-                (got - exact).abs() <= VALUE_TOLERANCE * mass,
+                (got - exact).abs() <= LAPLACE_VALUE_TOL * mass,
                 "{what}, k = {k}, {d:?}: {got} vs closed form {exact}"
             );
         }
@@ -87,7 +80,7 @@ fn check_timeline(gammas: &[f64], horizon: usize, g: &[f64], ks: &[u32], what: &
         for (&t, &e) in taus.iter().zip(&exact) {
             let got = dot(&inv.fit_timeline(k, t), &v);
             assert!(
-                (got - e).abs() <= TIMELINE_TOLERANCE * peak,
+                (got - e).abs() <= LAPLACE_TIMELINE_TOL * peak,
                 "{what}, k = {k}, τ* = {t}: {got} vs closed form {e}"
             );
         }

@@ -3,28 +3,12 @@
 //! accepting, let a request in flight finish, and exit 0; a request still in
 //! flight after `--shutdown-grace` does not hold the exit up.
 
+use crate::support::binary::{Serve, Server};
 use crate::support::raw;
 use serde_json::{json, Value};
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use tokio::net::TcpStream;
-
-fn serve(dir: &Path, extra: &[&str]) -> Command {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_fechner"));
-    cmd.args(["serve", "--addr", "127.0.0.1:0", "--policies"])
-        .arg(dir)
-        .args(extra)
-        .env_remove("FECHNER_ADMIN_TOKEN")
-        .env_remove("FECHNER_ADDR")
-        .env_remove("FECHNER_POLICIES")
-        .env_remove("FECHNER_MAX_CONCURRENT_REQUESTS")
-        .env_remove("FECHNER_SHUTDOWN_GRACE")
-        .env("RUST_LOG", "info");
-    cmd
-}
 
 /// A directory holding the demo library as `demo.json`.
 fn demo_dir() -> tempfile::TempDir {
@@ -39,20 +23,7 @@ fn demo_dir() -> tempfile::TempDir {
 
 /// Runs `serve` on `dir` to its end (it must not start): exit code, stderr.
 fn refused_start(dir: &Path) -> (Option<i32>, String) {
-    let mut child = serve(dir, &[])
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("spawn fechner");
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while child.try_wait().ok().flatten().is_none() {
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            panic!("fechner serve kept running on a corrupt library");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let out = child.wait_with_output().expect("wait");
+    let out = Serve::new(dir).refused();
     (
         out.status.code(),
         String::from_utf8_lossy(&out.stderr).to_string(),
@@ -111,88 +82,8 @@ fn corrupt_library_stops_the_start() {
     );
 }
 
-/// A running `fechner serve`, its stderr collected in the background.
-struct Server {
-    child: Child,
-    addr: String,
-    log: Arc<Mutex<String>>,
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-async fn start(dir: &Path, extra: &[&str]) -> Server {
-    let mut child = serve(dir, extra)
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("spawn fechner");
-    let stderr = child.stderr.take().expect("stderr");
-    let log = Arc::new(Mutex::new(String::new()));
-    let (tx, rx) = tokio::sync::oneshot::channel::<Option<String>>();
-    let sink = Arc::clone(&log);
-    std::thread::spawn(move || {
-        let mut tx = Some(tx);
-        for line in BufReader::new(stderr).lines() {
-            let line = line.unwrap_or_default();
-            if let Some(rest) = line.split("listening on ").nth(1) {
-                if let Some(tx) = tx.take() {
-                    let _ = tx.send(Some(rest.trim().to_string()));
-                }
-            }
-            if let Ok(mut l) = sink.lock() {
-                l.push_str(&line);
-                l.push('\n');
-            }
-        }
-        if let Some(tx) = tx.take() {
-            let _ = tx.send(None);
-        }
-    });
-    let addr = tokio::time::timeout(Duration::from_secs(30), rx)
-        .await
-        .ok()
-        .and_then(Result::ok)
-        .flatten();
-    let Some(addr) = addr else {
-        let _ = child.kill();
-        panic!(
-            "fechner serve did not log `listening on`: {}",
-            log.lock().map(|l| l.clone()).unwrap_or_default()
-        );
-    };
-    Server { child, addr, log }
-}
-
-impl Server {
-    fn signal(&self, name: &str) {
-        let ok = Command::new("kill")
-            .args([format!("-{name}"), self.child.id().to_string()])
-            .status()
-            .expect("kill");
-        assert!(ok.success());
-    }
-
-    /// Waits at most `limit` for the exit; its code and how long it took.
-    fn wait_exit(&mut self, limit: Duration) -> (Option<i32>, Duration) {
-        let t = Instant::now();
-        loop {
-            if let Ok(Some(status)) = self.child.try_wait() {
-                return (status.code(), t.elapsed());
-            }
-            if t.elapsed() > limit {
-                panic!(
-                    "fechner serve did not exit within {limit:?}:\n{}",
-                    self.log.lock().map(|l| l.clone()).unwrap_or_default()
-                );
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
+fn start(dir: &Path, extra: &[&str]) -> Server {
+    Serve::new(dir).args(extra.iter().copied()).start()
 }
 
 /// A decide whose body is sent in part, the rest on [`finish`].
@@ -273,7 +164,7 @@ async fn refused_connection(addr: &str) -> bool {
 async fn signals_drain_in_flight_requests_then_exit_0() {
     let dir = demo_dir();
     for sig in ["TERM", "INT"] {
-        let mut server = start(dir.path(), &["--max-concurrent-requests", "1"]).await;
+        let mut server = start(dir.path(), &["--max-concurrent-requests", "1"]);
         let (held, rest) = hold_in_flight(&server.addr).await;
         server.signal(sig);
         assert!(
@@ -298,8 +189,7 @@ async fn shutdown_grace_bounds_the_drain() {
     let mut server = start(
         dir.path(),
         &["--max-concurrent-requests", "1", "--shutdown-grace", "1"],
-    )
-    .await;
+    );
     let (_held, _rest) = hold_in_flight(&server.addr).await;
     server.signal("TERM");
     let (code, took) = server.wait_exit(Duration::from_secs(8));
@@ -308,7 +198,7 @@ async fn shutdown_grace_bounds_the_drain() {
         took >= Duration::from_millis(800),
         "exited before the grace period: {took:?}"
     );
-    let log = server.log.lock().map(|l| l.clone()).unwrap_or_default();
+    let log = server.output();
     assert!(log.contains("grace"), "{log}");
 }
 
@@ -321,7 +211,7 @@ fn limits_are_checked_at_start() {
         ["--max-concurrent-requests", "0"],
         ["--shutdown-grace", "soon"],
     ] {
-        let out = serve(dir.path(), &args).output().expect("run fechner");
+        let out = Serve::new(dir.path()).args(args).refused();
         assert_eq!(out.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(args[0]), "{err}");

@@ -2,15 +2,12 @@
 //! against the demo gridworld vectors and against slow, obviously correct
 //! dense computations.
 
+use crate::support::tolerance::EVALUATION_TOL;
 use fechner::maths::evaluate::{default_gammas, evaluate, evaluate_all};
 use fechner::maths::mdp::Mdp;
 use fechner::maths::policy::{default_spec, make_policies, Action, Policy, PolicySpec};
 use nalgebra::{DMatrix, DVector};
 use serde_json::{json, Value};
-
-/// Agreement asked of timelines and values with the independent vectors and
-/// oracles: `|a − b| ≤ TOL · max(1, scale)`.
-const TOL: f64 = 1e-10;
 
 fn parse(doc: &Value) -> Mdp {
     match Mdp::from_json(doc) {
@@ -20,7 +17,7 @@ fn parse(doc: &Value) -> Mdp {
 }
 
 fn assert_close(what: &str, got: f64, want: f64, scale: f64) {
-    let tol = TOL * scale.max(1.0);
+    let tol = EVALUATION_TOL * scale.max(1.0);
     assert!(
         (got - want).abs() <= tol,
         "{what}: got {got}, want {want} (difference {:e}, tolerance {tol:e})",

@@ -1,6 +1,7 @@
 //! Operating the service: reloads under load, SIGHUP, request logs and
 //! metrics, through a real socket and through the real binary.
 
+use crate::support::binary::{Serve, Server};
 use crate::support::{data_file, spawn_app, ADMIN_TOKEN};
 use serde_json::{json, Value};
 use std::path::Path;
@@ -258,120 +259,64 @@ async fn metrics_after_traffic_and_a_failed_reload() {
 // ---- the binary ----
 
 /// `fechner serve` on `dir` with JSON logs at info, on a free port.
-fn spawn_serve(dir: &Path) -> Server {
-    use std::io::{BufRead, BufReader};
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fechner"))
-        .args([
-            "serve",
-            "--addr",
-            "127.0.0.1:0",
-            "--log-format",
-            "json",
-            "--policies",
-        ])
-        .arg(dir)
-        .env("RUST_LOG", "info")
-        .env_remove("FECHNER_ADMIN_TOKEN")
-        .env_remove("FECHNER_ADDR")
-        .env_remove("FECHNER_POLICIES")
-        .env_remove("FECHNER_LOG_FORMAT")
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("spawn fechner");
-    let stderr = child.stderr.take().expect("stderr");
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines() {
-            let Ok(line) = line else { break };
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    let mut server = Server {
-        child,
-        lines: rx,
-        seen: Vec::new(),
-        base: String::new(),
-    };
-    let listening = server.wait_for(|v| {
+fn spawn_serve(dir: &Path) -> JsonLogs {
+    let mut server = JsonLogs(Serve::new(dir).json_logs().start());
+    server.wait_for(|v| {
         v["fields"]["message"]
             .as_str()
             .is_some_and(|m| m.starts_with("listening on "))
     });
-    let addr = listening["fields"]["message"]
-        .as_str()
-        .and_then(|m| m.strip_prefix("listening on "))
-        .unwrap_or("")
-        .to_string();
-    server.base = format!("http://{addr}");
     server
 }
 
-/// A running `fechner serve` and the JSON lines it has logged.
-struct Server {
-    child: std::process::Child,
-    lines: std::sync::mpsc::Receiver<String>,
-    seen: Vec<Value>,
-    base: String,
+/// A running `fechner serve` whose every log line must be one JSON object.
+struct JsonLogs(Server);
+
+/// One log line as JSON, or a failure naming it.
+fn json_line(line: &str) -> Value {
+    match serde_json::from_str(line) {
+        Ok(v @ Value::Object(_)) => v,
+        _ => panic!("a log line that is not one JSON object: {line:?}"),
+    }
 }
 
-impl Server {
+impl JsonLogs {
     /// The first log line from now on that `pred` accepts (every line must be
     /// one JSON object); fails after 10 s.
     fn wait_for(&mut self, pred: impl Fn(&Value) -> bool) -> Value {
-        let deadline = std::time::Instant::now() + Duration::from_secs(10);
-        loop {
-            let left = deadline.saturating_duration_since(std::time::Instant::now());
-            let line = match self.lines.recv_timeout(left) {
-                Ok(line) => line,
-                Err(_) => {
-                    let _ = self.child.kill();
-                    panic!("no such log line; seen:\n{:#?}", self.seen);
-                }
-            };
-            let v: Value = match serde_json::from_str(&line) {
-                Ok(v @ Value::Object(_)) => v,
-                _ => {
-                    let _ = self.child.kill();
-                    panic!("a log line that is not one JSON object: {line:?}");
-                }
-            };
-            self.seen.push(v.clone());
-            if pred(&v) {
-                return v;
-            }
-        }
+        let line = self
+            .0
+            .next_line(
+                Duration::from_secs(10),
+                |l| {
+                    json_line(l);
+                },
+                |l| pred(&json_line(l)),
+            )
+            .unwrap_or_else(|| panic!("no such log line; seen:\n{}", self.0.output()));
+        json_line(&line)
     }
 
-    /// Sends `signal` (`-HUP`, `-TERM`) to the process.
+    /// Sends `signal` (`HUP`, `TERM`).
     fn signal(&self, signal: &str) {
-        let sent = std::process::Command::new("kill")
-            .args([signal, &self.child.id().to_string()])
-            .status()
-            .expect("kill");
-        assert!(sent.success());
+        self.0.signal(signal);
     }
 
     /// SIGTERM, then the exit status; every line logged must be JSON.
     fn stop(mut self) -> Option<i32> {
-        self.signal("-TERM");
-        let status = self.child.wait().expect("wait");
-        while let Ok(line) = self.lines.recv_timeout(Duration::from_secs(5)) {
-            let v: Result<Value, _> = serde_json::from_str(&line);
-            assert!(
-                matches!(v, Ok(Value::Object(_))),
-                "a log line that is not one JSON object: {line:?}"
-            );
+        self.0.signal("TERM");
+        let (code, _) = self.0.wait_exit(Duration::from_secs(10));
+        for line in self.0.remaining_lines(Duration::from_secs(5)) {
+            json_line(&line);
         }
-        status.code()
+        code
     }
 }
 
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+impl std::ops::Deref for JsonLogs {
+    type Target = Server;
+    fn deref(&self) -> &Server {
+        &self.0
     }
 }
 
@@ -457,7 +402,7 @@ async fn sighup_reloads_or_keeps() {
     let reference = decide_text(&client, &server.base, lib, &body).await;
 
     lay_out(dir.path(), Contents::NotJson);
-    server.signal("-HUP");
+    server.signal("HUP");
     let refused = server.wait_for(|v| message_is(v, "reload refused"));
     assert_eq!(refused["level"], "WARN");
     let fields = &refused["fields"];
@@ -478,7 +423,7 @@ async fn sighup_reloads_or_keeps() {
     );
 
     lay_out(dir.path(), Contents::Pretty);
-    server.signal("-HUP");
+    server.signal("HUP");
     let reloaded = server.wait_for(|v| message_is(v, "libraries reloaded"));
     assert_eq!(reloaded["fields"]["trigger"], "signal");
     let ids = reloaded["fields"]["libraries"].as_str().unwrap_or("");
@@ -579,37 +524,10 @@ async fn a_client_side_episode_matches_the_server_side_one() {
 #[cfg(unix)]
 #[tokio::test]
 async fn requests_survive_a_closed_stderr() {
-    use std::io::{BufRead, BufReader};
     let dir = tempfile::tempdir().expect("tempdir");
     lay_out(dir.path(), Contents::Plain);
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fechner"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--policies"])
-        .arg(dir.path())
-        .env("RUST_LOG", "info")
-        .env_remove("FECHNER_ADDR")
-        .env_remove("FECHNER_POLICIES")
-        .env_remove("FECHNER_LOG_FORMAT")
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("spawn fechner");
-    let stderr = child.stderr.take().expect("stderr");
-    // Read up to `listening on`, then drop the pipe's read end.
-    let addr = tokio::task::spawn_blocking(move || {
-        BufReader::new(stderr)
-            .lines()
-            .map_while(Result::ok)
-            .find_map(|l| {
-                l.split("listening on ")
-                    .nth(1)
-                    .map(|a| a.trim().to_string())
-            })
-    })
-    .await
-    .expect("reader");
-    let Some(addr) = addr else {
-        let _ = child.kill();
-        panic!("fechner serve did not log `listening on`");
-    };
+    let mut server = Serve::new(dir.path()).close_stderr_after_start().start();
+    let addr = server.addr.clone();
     let client = reqwest::Client::new();
     let (lib, body) = client_requests()[0].clone();
     for i in 0..20 {
@@ -619,16 +537,9 @@ async fn requests_survive_a_closed_stderr() {
             .send()
             .await;
         let ok = r.as_ref().map(|r| r.status().as_u16()).ok() == Some(200);
-        if !ok {
-            let _ = child.kill();
-            panic!("request {i} failed with stderr closed: {r:?}");
-        }
+        assert!(ok, "request {i} failed with stderr closed: {r:?}");
     }
-    let sent = std::process::Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .expect("kill");
-    assert!(sent.success());
-    let status = child.wait().expect("wait");
-    assert_eq!(status.code(), Some(0));
+    server.signal("TERM");
+    let (code, _) = server.wait_exit(Duration::from_secs(10));
+    assert_eq!(code, Some(0));
 }

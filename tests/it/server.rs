@@ -1,5 +1,6 @@
 //! The HTTP service against reference §7: every endpoint, every error status.
 
+use crate::support::binary::Serve;
 use crate::support::{spawn_app, spawn_app_with, spawn_state, Reply, TestApp, ADMIN_TOKEN};
 use fechner::server::{app, AppState, Config};
 use serde_json::{json, Value};
@@ -956,21 +957,11 @@ async fn metrics_report_traffic() {
 
 // ---- the binary ----
 
-fn serve(dir: &std::path::Path) -> std::process::Command {
-    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_fechner"));
-    cmd.args(["serve", "--addr", "127.0.0.1:0", "--policies"])
-        .arg(dir)
-        .env_remove("FECHNER_ADMIN_TOKEN")
-        .env_remove("FECHNER_ADDR")
-        .env_remove("FECHNER_POLICIES");
-    cmd
-}
-
 /// `fechner serve` refuses an empty directory, a bad file and two files with one stem (exit 1).
 #[test]
 fn serve_refuses_bad_directories() {
     let empty = tempfile::tempdir().expect("tempdir");
-    let out = serve(empty.path()).output().expect("run fechner");
+    let out = Serve::new(empty.path()).refused();
     assert_eq!(
         out.status.code(),
         Some(1),
@@ -980,7 +971,7 @@ fn serve_refuses_bad_directories() {
 
     let bad = tempfile::tempdir().expect("tempdir");
     std::fs::write(bad.path().join("oops.json"), b"[]").expect("write");
-    let out = serve(bad.path()).output().expect("run fechner");
+    let out = Serve::new(bad.path()).refused();
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("oops.json"));
 
@@ -991,7 +982,7 @@ fn serve_refuses_bad_directories() {
     )
     .expect("copy");
     std::fs::write(twice.path().join("demo.safetensors"), b"").expect("write");
-    let out = serve(twice.path()).output().expect("run fechner");
+    let out = Serve::new(twice.path()).refused();
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("demo"));
 }
@@ -1010,34 +1001,10 @@ async fn serve_runs_and_stops_on_sigterm() {
 
 #[cfg(unix)]
 async fn serve_fig5_then_stop(dir: &std::path::Path) {
-    use std::io::{BufRead, BufReader};
-    let mut child = serve(dir)
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("spawn fechner");
-    let stderr = child.stderr.take().expect("stderr");
-    let addr = tokio::task::spawn_blocking(move || {
-        let mut lines = BufReader::new(stderr).lines();
-        let mut seen = Vec::new();
-        for line in lines.by_ref() {
-            let line = line.unwrap_or_default();
-            if let Some(rest) = line.split("listening on ").nth(1) {
-                return Some(rest.trim().to_string());
-            }
-            seen.push(line);
-        }
-        eprintln!("{}", seen.join("\n"));
-        None
-    })
-    .await
-    .expect("reader");
-    let Some(addr) = addr else {
-        let _ = child.kill();
-        panic!("fechner serve did not log `listening on`");
-    };
+    let mut server = Serve::new(dir).start();
     let client = reqwest::Client::new();
     let libs: Value = client
-        .get(format!("http://{addr}/v1/libraries"))
+        .get(format!("{}/v1/libraries", server.base))
         .send()
         .await
         .expect("GET")
@@ -1046,16 +1013,9 @@ async fn serve_fig5_then_stop(dir: &std::path::Path) {
         .expect("json");
     assert_eq!(libs["libraries"][0]["id"], "fig5");
     assert_eq!(libs["libraries"].as_array().map(Vec::len), Some(1));
-    let killed = std::process::Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .expect("kill");
-    assert!(killed.success());
-    let status = tokio::task::spawn_blocking(move || child.wait())
-        .await
-        .expect("join")
-        .expect("wait");
-    assert_eq!(status.code(), Some(0));
+    server.signal("TERM");
+    let (code, _) = server.wait_exit(Duration::from_secs(10));
+    assert_eq!(code, Some(0));
 }
 
 // ---- the paper's Fig. 5 claim, over HTTP ----

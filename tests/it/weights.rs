@@ -2,12 +2,10 @@
 //! paper's figures (reference §9), a slow quadrature oracle, and properties.
 
 use crate::support::post;
+use crate::support::tolerance::{EIGHT_DIGITS, MOMENT_TOL, ORACLE_TOL, VECTOR_TOL};
 use fechner::maths::discount::{Discount, Order};
 use fechner::maths::weights::{impulse_response, post_timeline, weights};
 use serde_json::{json, Value};
-
-/// Reference §9: `tests/data/weights.json` is compared within 1e-9 absolute.
-const VECTOR_TOL: f64 = 1e-9;
 
 fn spec(v: Value) -> Discount {
     match Discount::from_json(&v, "discount") {
@@ -60,9 +58,6 @@ fn stored_vectors_within_tolerance() {
 
 // ---------------------------------------------------------------------------
 // Reference §9 reference figures.
-
-/// Half a unit in the 8th decimal: the figures of §9 are quoted to 8 digits.
-const EIGHT_DIGITS: f64 = 0.5e-8;
 
 #[test]
 fn lemma_one_figures() {
@@ -137,10 +132,6 @@ fn log_moment(phi: impl Fn(f64) -> f64, j: i32, centre: f64) -> f64 {
         400_000,
     )
 }
-
-/// Relative accuracy of the moment integrals (Simpson with 400 000 steps on
-/// a smooth integrand: far below this).
-const MOMENT_TOL: f64 = 1e-10;
 
 #[test]
 fn impulse_integrates_to_one_and_peaks_at_k_over_k_plus_one() {
@@ -348,9 +339,6 @@ fn large_k_approaches_exact_within_a_taylor_bound() {
 // Simpson on a fine grid in v = ln u, split at every kink of f, with f
 // evaluated from the definitions of reference §3 and
 // p_V(v) = k^k/(k−1)!·e^{kv − k e^v} (ln (k−1)! by summing logs).
-
-/// Agreement required between the fast weights and the oracle.
-const ORACLE_TOL: f64 = 1e-10;
 
 /// `f(τ*)` straight from the definitions.
 fn f_direct(d: &Discount, x: f64) -> f64 {

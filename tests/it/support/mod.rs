@@ -5,6 +5,7 @@ pub mod binary;
 pub mod mutate;
 pub mod raw;
 pub mod schema;
+pub mod tolerance;
 
 use fechner::library::Library;
 use fechner::server::{run, AppState, Config};
