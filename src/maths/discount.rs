@@ -353,6 +353,21 @@ impl Discount {
     ///
     /// # Errors
     /// The first problem found, with its JSON path.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use fechner::maths::discount::Discount;
+    /// use serde_json::json;
+    ///
+    /// let spec = json!({"kind": "hyperbolic", "rate": 0.2, "deadline": 30});
+    /// let d = Discount::from_json(&spec, "discount")?;
+    /// assert_eq!(d, Discount::Hyperbolic { rate: 0.2, power: 1.0, deadline: Some(30.0) });
+    ///
+    /// let bad = Discount::from_json(&json!({"kind": "exponential", "gamma": 1.5}), "discount");
+    /// assert_eq!(bad.unwrap_err().to_string(), "discount.gamma: must be in (0, 1), got 1.5");
+    /// # Ok::<(), fechner::maths::InputError>(())
+    /// ```
     pub fn from_json(v: &Value, path: &str) -> Result<Discount, InputError> {
         Self::parse_at(v, path, 0)
     }
@@ -633,6 +648,21 @@ impl Discount {
     /// 0`); piecewise points move left by t (τ* may become negative; f is
     /// still held before the first point); deadlines `max(D − t, 0)`;
     /// exponential and hyperbolic shapes unchanged; mixtures shift each term.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use fechner::maths::discount::Discount;
+    /// use serde_json::json;
+    ///
+    /// // "Rewards within 40 steps", 15 steps into an episode: 25 steps are left.
+    /// let d = Discount::from_json(&json!({"kind": "horizon", "steps": 40}), "discount")?;
+    /// assert_eq!(d.shifted(15), Discount::Horizon { steps: 25.0, deadline: None });
+    /// // A window (10, 50] after 20 steps is (0, 30]; the shape of a hyperbola stays.
+    /// let w = Discount::from_json(&json!({"kind": "window", "from": 10, "to": 50}), "discount")?;
+    /// assert_eq!(w.shifted(20), Discount::Window { from: 0.0, to: Some(30.0), deadline: None });
+    /// # Ok::<(), fechner::maths::InputError>(())
+    /// ```
     pub fn shifted(&self, steps_taken: u64) -> Discount {
         let t = steps_taken as f64;
         let dl = |d: &Option<f64>| d.map(|d| (d - t).max(0.0));

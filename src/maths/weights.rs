@@ -39,6 +39,27 @@ use std::f64::consts::PI;
 use std::sync::OnceLock;
 
 /// `F(τ)` for `τ = 1..=horizon` (entry `τ − 1`), for discount `d` at order `k`.
+///
+/// # Examples
+///
+/// The horizon spec has the closed form of the paper's Lemma 1,
+/// `F_k(τ) = P[Poisson(kτ/T) ≤ k − 1]`; at k = 30, T = 40 the paper gives
+/// F(25) = 0.98994919, F(40) = 0.47571699 and F(100) = 1.1612e-9:
+///
+/// ```
+/// use fechner::maths::discount::{Discount, Order};
+/// use fechner::maths::weights::weights;
+///
+/// let horizon = Discount::Horizon { steps: 40.0, deadline: None };
+/// let f = weights(&horizon, Order::post(30)?, 100);
+/// assert!((f[24] - 0.98994919).abs() < 5e-9);
+/// assert!((f[39] - 0.47571699).abs() < 5e-9);
+/// assert!((f[99] - 1.1612e-9).abs() < 5e-14);
+/// // k = "exact" is the undistorted indicator of τ ≤ T.
+/// let exact = weights(&horizon, Order::Exact, 100);
+/// assert_eq!((exact[39], exact[40]), (1.0, 0.0));
+/// # Ok::<(), fechner::maths::InputError>(())
+/// ```
 pub fn weights(d: &Discount, k: Order, horizon: usize) -> Vec<f64> {
     let mut out = vec![0.0; horizon];
     weights_into(d, k, &mut out);

@@ -88,6 +88,69 @@ async fn router_answers_in_process() {
     assert!(resp.headers().contains_key("x-request-id"));
 }
 
+/// Without a socket, the router answers a table of requests with the statuses
+/// and shapes it gives over one: a decision, its 415, 400, 422 and 404.
+#[tokio::test]
+async fn router_answers_a_table_in_process() {
+    use tower::ServiceExt;
+    let state = AppState::new(
+        vec![("demo".into(), crate::support::demo_library())],
+        Config::default(),
+    );
+    let decide = "/v1/libraries/demo/decide";
+    let body = r#"{"state": "0,0", "discount": {"kind": "horizon", "steps": 6}, "k": "exact"}"#;
+    let cases: [(&str, &str, Option<&str>, &str, u16); 6] = [
+        ("POST", decide, Some("application/json"), body, 200),
+        ("POST", decide, Some("text/plain"), body, 415),
+        ("POST", decide, Some("application/json"), "{", 400),
+        (
+            "POST",
+            decide,
+            Some("application/json"),
+            r#"{"state": "9,9", "discount": {"kind": "horizon", "steps": 6}}"#,
+            422,
+        ),
+        (
+            "POST",
+            "/v1/libraries/nope/decide",
+            Some("application/json"),
+            body,
+            404,
+        ),
+        ("GET", "/v1/libraries/demo", None, "", 200),
+    ];
+    for (method, path, content_type, body, status) in cases {
+        let mut req = axum::http::Request::builder().method(method).uri(path);
+        if let Some(ct) = content_type {
+            req = req.header("content-type", ct);
+        }
+        let req = req
+            .body(axum::body::Body::from(body.to_string()))
+            .expect("a request");
+        let resp = app(state.clone()).oneshot(req).await.expect("infallible");
+        assert_eq!(resp.status().as_u16(), status, "{method} {path} {body}");
+        let ct = resp
+            .headers()
+            .get("content-type")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("")
+            .to_string();
+        let bytes = axum::body::to_bytes(resp.into_body(), 1 << 20)
+            .await
+            .expect("a body");
+        let v: Value = serde_json::from_slice(&bytes).expect("JSON");
+        if status == 200 {
+            assert_eq!(ct, "application/json");
+        } else {
+            assert_eq!(ct, "application/problem+json");
+            assert_eq!(v["status"], status);
+        }
+        if path == decide && status == 200 {
+            assert_eq!(v["policy"], "B", "{v}");
+        }
+    }
+}
+
 /// `/openapi.json` is the OpenAPI document as JSON.
 #[tokio::test]
 async fn openapi_is_served() {
