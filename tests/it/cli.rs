@@ -109,6 +109,28 @@ fn decide_by_index_and_default_k() {
     assert_eq!(got["action"], json!("down"));
 }
 
+/// The README's example decision is what `fechner decide fig5` (the built-in
+/// library, found by its id as `serve` finds it) prints, byte for byte.
+#[test]
+fn readme_example_decision_is_current() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let shown = readme
+        .lines()
+        .skip_while(|l| !l.starts_with("$ api/examples/decide.sh"))
+        .nth(1)
+        .expect("the README shows decide.sh's answer");
+    let o = fechner(&[
+        "decide",
+        "fig5",
+        "0,0",
+        "--discount",
+        r#"{"kind":"horizon","steps":20}"#,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(String::from_utf8_lossy(&o.stdout).trim_end(), shown);
+}
+
 /// A terminal state has no decision: policy and action are null.
 #[test]
 fn decide_in_a_terminal_state() {
@@ -302,6 +324,25 @@ fn build_output_error_exits_1() {
     let o = fechner(&["build", good.to_str().unwrap(), "-o", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("cannot create"));
+}
+
+/// An output whose extension names no encoding is refused (exit 2) before
+/// anything is built or written, for `build` and `learn` alike.
+#[test]
+fn unknown_output_extension_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = write(dir.path(), "good.json", DEMO_MDP);
+    for cmd in ["build", "learn"] {
+        let out = dir.path().join(format!("{cmd}.txt"));
+        let o = fechner(&[cmd, good.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains(".json or .safetensors"),
+            "{}",
+            stderr(&o)
+        );
+        assert!(!out.exists(), "{cmd} wrote {}", out.display());
+    }
 }
 
 /// Every input error of `decide` exits with status 2 and names the problem.
