@@ -2,7 +2,9 @@
 //! a [`Library`] by [`RawLibrary::into_library`].
 
 use super::flat::Flat3;
-use super::{parse_action, Library, Numbers, Parts, DEFAULT_K, DEFAULT_LAPLACE_HORIZON, FORMAT};
+use super::{
+    check_policy, parse_action, Library, Numbers, Parts, DEFAULT_K, DEFAULT_LAPLACE_HORIZON, FORMAT,
+};
 use crate::maths::discount::Order;
 use crate::maths::policy::Policy;
 use crate::maths::InputError;
@@ -130,21 +132,7 @@ impl RawLibrary {
                 });
                 continue;
             }
-            if policies.iter().any(|q: &Policy| q.name == rp.name) {
-                return Err(InputError::new(
-                    format!("policies[{i}].name"),
-                    format!("duplicate policy name {:?}", rp.name),
-                ));
-            }
-            if rp.actions.len() != n {
-                return Err(InputError::new(
-                    format!("policies[{i}].actions"),
-                    format!(
-                        "has {} entries, expected one per state ({n})",
-                        rp.actions.len()
-                    ),
-                ));
-            }
+            check_policy(i, &rp.name, rp.actions.len(), n, &policies)?;
             let actions = rp
                 .actions
                 .iter()

@@ -428,21 +428,7 @@ impl Library {
             return Err(InputError::new("policies", "must list at least one policy"));
         }
         for (i, pol) in policies.iter().enumerate() {
-            if policies[..i].iter().any(|q| q.name == pol.name) {
-                return Err(InputError::new(
-                    format!("policies[{i}].name"),
-                    format!("duplicate policy name {:?}", pol.name),
-                ));
-            }
-            if pol.actions.len() != n {
-                return Err(InputError::new(
-                    format!("policies[{i}].actions"),
-                    format!(
-                        "has {} entries, expected one per state ({n})",
-                        pol.actions.len()
-                    ),
-                ));
-            }
+            check_policy(i, &pol.name, pol.actions.len(), n, &policies[..i])?;
         }
         let (p, m) = (policies.len(), gammas.len());
         if m == 0 {
@@ -706,6 +692,30 @@ impl Library {
         let h = self.horizon;
         Some(t.row((policy * self.n_states() + state) * h, h))
     }
+}
+
+/// Policy `i`, named `name` with `len` entries, among `earlier` ones, for
+/// `n` states: its name must be new and its entries one per state.
+fn check_policy(
+    i: usize,
+    name: &str,
+    len: usize,
+    n: usize,
+    earlier: &[Policy],
+) -> Result<(), InputError> {
+    if earlier.iter().any(|q| q.name == name) {
+        return Err(InputError::new(
+            format!("policies[{i}].name"),
+            format!("duplicate policy name {name:?}"),
+        ));
+    }
+    if len != n {
+        return Err(InputError::new(
+            format!("policies[{i}].actions"),
+            format!("has {len} entries, expected one per state ({n})"),
+        ));
+    }
+    Ok(())
 }
 
 fn check_precision(precision: Option<f64>) -> Result<(), InputError> {

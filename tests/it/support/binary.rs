@@ -79,6 +79,15 @@ impl Serve {
         self
     }
 
+    /// The process, started with its output piped.
+    fn spawn(&self) -> Child {
+        self.command()
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start the fechner binary")
+    }
+
     fn command(&self) -> Command {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_fechner"));
         cmd.args(["serve", "--addr", "127.0.0.1:0", "--policies"])
@@ -104,12 +113,7 @@ impl Serve {
     /// Runs the command to its end, which must come soon (a start that is
     /// refused): its output.
     pub fn refused(self) -> Output {
-        let mut child = self
-            .command()
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start the fechner binary");
+        let mut child = self.spawn();
         let deadline = Instant::now() + REFUSAL;
         while child.try_wait().ok().flatten().is_none() {
             if Instant::now() > deadline {
@@ -123,12 +127,7 @@ impl Serve {
 
     /// Starts the server and waits for its address.
     pub fn start(self) -> Server {
-        let mut child = self
-            .command()
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start the fechner binary");
+        let mut child = self.spawn();
         let log = Arc::new(Mutex::new(Vec::new()));
         let (lines_tx, lines) = mpsc::channel();
         let (addr_tx, addr_rx) = mpsc::channel();
