@@ -4,7 +4,8 @@
 //! - [`discount`]: discount specs (reference §3), validated and shiftable; the Post order.
 //! - [`weights`]: Post-k weights `F_k(τ) = E[f(τ/U)]`, `U ~ Gamma(k, k)`.
 //! - [`mdp`]: MDPs, gridworld and general form, parsed and validated; the step sampler.
-//! - [`policy`]: policies (`goals`, `optimal:γ,…`, `explicit`).
+//! - [`policy`]: policies and the sets a library is built with (`goals`, `optimal:γ,…`, `explicit`).
+//! - [`planning`]: making those policies (value iteration).
 //! - [`evaluate`]: exact timelines `g(τ)` and Laplace samples `V_γ`.
 //! - [`inversion`]: values and timelines from Laplace samples alone (fit, online Post).
 //! - [`rows`]: rows of `f32` or `f64` numbers and their dot products with weights.
@@ -14,6 +15,8 @@ pub mod discount;
 pub mod evaluate;
 pub mod inversion;
 pub mod mdp;
+pub(crate) mod parallel;
+pub mod planning;
 pub mod policy;
 pub mod rng;
 pub mod rows;

@@ -5,9 +5,11 @@
 
 use crate::library::{Library, Numbers, Parts, DEFAULT_K, MAX_HORIZON};
 use crate::maths::discount::Order;
-use crate::maths::evaluate::{default_gammas, evaluate, parallel_map, PolicyEvaluation};
+use crate::maths::evaluate::{default_gammas, evaluate, PolicyEvaluation};
 use crate::maths::mdp::Mdp;
-use crate::maths::policy::{default_spec, make_policies, Policy, PolicySpec};
+use crate::maths::parallel::parallel_map;
+use crate::maths::planning::{default_spec, make_policies};
+use crate::maths::policy::{Policy, PolicySpec};
 use crate::maths::InputError;
 use serde_json::Value;
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -2,7 +2,6 @@
 //! `GET /metrics`.
 
 use super::cache::WeightCache;
-use super::registry::Registry;
 use dashmap::DashMap;
 use std::fmt::Write as _;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -174,14 +173,20 @@ fn escape(label: &str) -> String {
         .replace('\n', "\\n")
 }
 
-/// Everything `GET /metrics` shows: these counters, and the registry's,
-/// the cache's and the episode table's.
-pub fn render(
-    m: &Metrics,
-    registry: &Registry,
-    cache: &WeightCache,
-    live_episodes: usize,
-) -> String {
+/// What `GET /metrics` shows beside the counters of [`Metrics`]: each
+/// library in service (id and decision counters), the cache, the episodes.
+pub struct Shown<'a> {
+    /// `(id, decisions)` of each library in service.
+    pub libraries: Vec<(&'a str, &'a DecisionCounters)>,
+    /// The weight cache.
+    pub cache: &'a WeightCache,
+    /// Live episodes.
+    pub live_episodes: usize,
+}
+
+/// Everything `GET /metrics` shows.
+pub fn render(m: &Metrics, shown: &Shown<'_>) -> String {
+    let (cache, live_episodes) = (shown.cache, shown.live_episodes);
     let mut out = String::with_capacity(4096);
     let mut routes: Vec<_> = m.routes.iter().map(|e| e.key().clone()).collect();
     routes.sort();
@@ -245,9 +250,8 @@ pub fn render(
 
     let _ = writeln!(out, "# HELP fechner_decisions_total Decisions made, by library and chosen policy (\"\" where none acted).");
     let _ = writeln!(out, "# TYPE fechner_decisions_total counter");
-    for lib in registry.libraries() {
-        let c = lib.decisions();
-        let id = escape(lib.id());
+    for &(id, c) in &shown.libraries {
+        let id = escape(id);
         for (name, n) in c.policies.iter().zip(&c.chosen) {
             let _ = writeln!(
                 out,
@@ -291,7 +295,7 @@ pub fn render(
 
     let _ = writeln!(out, "# HELP fechner_libraries Libraries in service.");
     let _ = writeln!(out, "# TYPE fechner_libraries gauge");
-    let _ = writeln!(out, "fechner_libraries {}", registry.libraries().len());
+    let _ = writeln!(out, "fechner_libraries {}", shown.libraries.len());
 
     let _ = writeln!(
         out,

@@ -1,10 +1,10 @@
 //! `fechner serve`: settings, logging, loading, binding, signals, and the
 //! bounded drain at shutdown.
 
+use super::app::run;
 use super::config::{LogFormat, ServeArgs};
 use super::metrics::ReloadTrigger;
 use super::registry::load_directory;
-use super::run;
 use super::state::AppState;
 use std::process::ExitCode;
 use std::time::Duration;

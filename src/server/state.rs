@@ -119,12 +119,17 @@ impl AppState {
 
     /// The Prometheus text of `GET /metrics`.
     pub fn render_metrics(&self) -> String {
-        super::metrics::render(
-            &self.0.metrics,
-            &self.registry(),
-            &self.0.cache,
-            self.0.episodes.live(),
-        )
+        let registry = self.registry();
+        let shown = super::metrics::Shown {
+            libraries: registry
+                .libraries()
+                .iter()
+                .map(|l| (l.id(), l.decisions().as_ref()))
+                .collect(),
+            cache: &self.0.cache,
+            live_episodes: self.0.episodes.live(),
+        };
+        super::metrics::render(&self.0.metrics, &shown)
     }
 
     /// Re-reads the library directory and swaps the set in only if every

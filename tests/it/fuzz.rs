@@ -11,7 +11,7 @@ use crate::support::mutate::{mutate_bytes, mutate_value, Rng, EDGE_NUMBERS, EDGE
 use fechner::library::Library;
 use fechner::maths::discount::{Discount, Order};
 use fechner::maths::mdp::Mdp;
-use fechner::maths::policy::{default_spec, make_policies};
+use fechner::maths::planning::{default_spec, make_policies};
 use fechner::maths::weights::weights;
 use fechner::server::DecideRequest;
 use fechner::server::{app, AppState, Config};

@@ -5,7 +5,8 @@
 use crate::support::tolerance::EVALUATION_TOL;
 use fechner::maths::evaluate::{default_gammas, evaluate, evaluate_all};
 use fechner::maths::mdp::Mdp;
-use fechner::maths::policy::{default_spec, make_policies, Action, Policy, PolicySpec};
+use fechner::maths::planning::{default_spec, make_policies};
+use fechner::maths::policy::{Action, Policy, PolicySpec};
 use nalgebra::{DMatrix, DVector};
 use serde_json::{json, Value};
 

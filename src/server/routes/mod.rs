@@ -1,6 +1,6 @@
 //! The handlers, one module per resource. Each takes the shared pieces of
-//! [`crate::server`] (state, decision path, batch path, extractors, errors)
-//! and none takes another handler module.
+//! the server (state, decision path, batch path, extractors, errors) and
+//! none takes another handler module.
 
 pub mod admin;
 pub mod decide;
