@@ -555,9 +555,9 @@ impl Library {
     /// An unknown label, an index out of range, or another JSON type.
     pub fn resolve_state(&self, v: &Value, path: &str) -> Result<usize, InputError> {
         match v {
-            Value::String(s) => self
-                .state_by_label(s)
-                .ok_or_else(|| InputError::new(path, format!("unknown state {s:?}"))),
+            Value::String(s) => self.state_by_label(s).ok_or_else(|| {
+                InputError::new(path, format!("unknown state {s:?}: {}", self.state_hint()))
+            }),
             Value::Number(num) => num
                 .as_u64()
                 .and_then(|i| usize::try_from(i).ok())

@@ -7,7 +7,7 @@ use super::decision::{
     cached_weights, check_id, decide_with, resolve_k, resolve_state, resolve_subset, write_decision,
 };
 use super::error::{ApiError, Problem};
-use super::extract::parse_json;
+use super::extract::{parse_json, parse_json_at};
 use super::registry::LoadedLibrary;
 use super::state::AppState;
 use crate::decision::{compact_json, nesting_depth, Decision};
@@ -193,7 +193,13 @@ fn batch_item<'a>(
                 .ok()
                 .and_then(|x| x.id)
                 .filter(|id| check_id(id).is_ok());
-            failed(out, id, e.to_string());
+            // The path-aware parse, only on the way to an error: its words.
+            let base = format!("requests[{i}]");
+            let problem = match parse_json_at::<BatchItemRequest<'_>>(text.as_bytes(), &base) {
+                Err(shaped) => shaped,
+                Ok(_) => ApiError::invalid(base, e.to_string()),
+            };
+            write_item_error(out, &problem.problem(), id);
         }
         Ok(req) => {
             if let Some(Err(e)) = req.id.map(check_id) {

@@ -29,6 +29,8 @@ pub enum ApiError {
     NoModel(String),
     /// No route for this path (404).
     NoRoute(String),
+    /// An admin route on a server started without an admin token (404).
+    AdminDisabled(String),
     /// The route exists but not for this method (405).
     MethodNotAllowed(String),
     /// The body is larger than the limit, in bytes (413).
@@ -65,7 +67,8 @@ impl ApiError {
             ApiError::UnknownLibrary(_)
             | ApiError::UnknownEpisode(_)
             | ApiError::NoModel(_)
-            | ApiError::NoRoute(_) => StatusCode::NOT_FOUND,
+            | ApiError::NoRoute(_)
+            | ApiError::AdminDisabled(_) => StatusCode::NOT_FOUND,
             ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
@@ -89,6 +92,7 @@ impl ApiError {
             ApiError::UnknownEpisode(_) => "unknown-episode",
             ApiError::NoModel(_) => "no-model",
             ApiError::NoRoute(_) => "not-found",
+            ApiError::AdminDisabled(_) => "admin-disabled",
             ApiError::MethodNotAllowed(_) => "method-not-allowed",
             ApiError::PayloadTooLarge(_) => "payload-too-large",
             ApiError::UnsupportedMediaType => "unsupported-media-type",
@@ -111,6 +115,7 @@ impl ApiError {
             ApiError::UnknownEpisode(_) => "unknown episode",
             ApiError::NoModel(_) => "no model",
             ApiError::NoRoute(_) => "not found",
+            ApiError::AdminDisabled(_) => "admin routes disabled",
             ApiError::MethodNotAllowed(_) => "method not allowed",
             ApiError::PayloadTooLarge(_) => "body too large",
             ApiError::UnsupportedMediaType => "unsupported media type",
@@ -137,6 +142,9 @@ impl ApiError {
                 format!("library {id:?} was built without its model (its summary says has_model: false)")
             }
             ApiError::NoRoute(path) => format!("no route {path:?}: GET /openapi.json lists the API"),
+            ApiError::AdminDisabled(path) => format!(
+                "{path} is disabled: this server was started without an admin token; set FECHNER_ADMIN_TOKEN (or --admin-token) to enable it"
+            ),
             ApiError::MethodNotAllowed(m) => format!("method {m} is not allowed here: see the Allow header"),
             ApiError::PayloadTooLarge(limit) => format!("the body is larger than {limit} bytes"),
             ApiError::UnsupportedMediaType => {
@@ -162,6 +170,7 @@ impl ApiError {
             ApiError::BadQuery(_)
                 | ApiError::Unauthorized
                 | ApiError::NoRoute(_)
+                | ApiError::AdminDisabled(_)
                 | ApiError::MethodNotAllowed(_)
                 | ApiError::PayloadTooLarge(_)
                 | ApiError::UnsupportedMediaType

@@ -1,6 +1,7 @@
 //! Extractors that answer their failures in the service's error shape.
 
 use super::error::ApiError;
+use super::shape;
 use super::state::AppState;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
@@ -42,12 +43,39 @@ fn body_error(rejection: BytesRejection, limit: usize) -> ApiError {
     }
 }
 
-/// Parses JSON, telling syntax (400) from shape (422).
+/// Parses a JSON object, telling syntax (400) from shape (422, in the
+/// service's words: see [`shape`]).
 pub fn parse_json<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<T, ApiError> {
-    serde_json::from_slice(bytes).map_err(|e| match e.classify() {
-        serde_json::error::Category::Data => ApiError::invalid("", e.to_string()),
-        _ => ApiError::MalformedJson(e.to_string()),
-    })
+    parse_json_at(bytes, "")
+}
+
+/// [`parse_json`] of the object at `base` (`requests[3]` for a batch item),
+/// which prefixes the paths of its errors.
+pub fn parse_json_at<'a, T: Deserialize<'a>>(bytes: &'a [u8], base: &str) -> Result<T, ApiError> {
+    // An array would otherwise be read as the struct's fields in order.
+    if bytes.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
+        let v: serde_json::Value =
+            serde_json::from_slice(bytes).map_err(|e| ApiError::MalformedJson(e.to_string()))?;
+        return Err(ApiError::invalid(
+            base,
+            format!("must be a JSON object, got {}", crate::maths::json_kind(&v)),
+        ));
+    }
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        match inner.classify() {
+            serde_json::error::Category::Data => {
+                let (path, detail) = shape::translate(base, &path, &inner.to_string());
+                ApiError::invalid(path, detail)
+            }
+            _ => ApiError::MalformedJson(inner.to_string()),
+        }
+    })?;
+    de.end()
+        .map_err(|e| ApiError::MalformedJson(e.to_string()))?;
+    Ok(value)
 }
 
 impl<T> FromRequest<AppState> for JsonBody<T>
@@ -110,11 +138,20 @@ where
 {
     type Rejection = ApiError;
 
-    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
-        axum::extract::Query::<T>::from_request_parts(parts, state)
-            .await
-            .map(|q| QueryParams(q.0))
-            .map_err(|e| ApiError::BadQuery(e.body_text()))
+    async fn from_request_parts(parts: &mut Parts, _state: &S) -> Result<Self, Self::Rejection> {
+        let query = parts.uri.query().unwrap_or("");
+        let de = serde_urlencoded::Deserializer::new(form_urlencoded::parse(query.as_bytes()));
+        serde_path_to_error::deserialize(de)
+            .map(QueryParams)
+            .map_err(|e| {
+                let path = e.path().to_string();
+                let (path, detail) = shape::translate("", &path, &e.into_inner().to_string());
+                ApiError::BadQuery(if path.is_empty() {
+                    detail
+                } else {
+                    format!("{path}: {detail}")
+                })
+            })
     }
 }
 

@@ -22,7 +22,7 @@
 //!   metrics, timeout and concurrency around every handler.
 //! - `app`: the router of every route and its layers, and [`run`].
 //! - `error`: the one error type, [`ApiError`]. `extract`: extractors that
-//!   answer in it. `ids`: unguessable ids. `startup`: `fechner serve`.
+//!   answer in it; `shape`: serde's shape errors in the service's words. `ids`: unguessable ids. `startup`: `fechner serve`.
 
 mod app;
 mod batch;
@@ -37,6 +37,7 @@ mod layers;
 mod metrics;
 mod registry;
 mod routes;
+mod shape;
 mod startup;
 mod state;
 

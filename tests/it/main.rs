@@ -9,6 +9,7 @@ mod api_examples;
 mod browser;
 mod cli;
 mod deploy;
+mod details;
 mod figures;
 mod fuzz;
 mod hostile;

@@ -25,7 +25,7 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
 /// 404 when no token is configured, 401 when it is missing or wrong.
 pub fn authorize(state: &AppState, headers: &HeaderMap, path: &str) -> Result<(), ApiError> {
     let Some(token) = state.config().admin_token.as_deref() else {
-        return Err(ApiError::NoRoute(path.to_string()));
+        return Err(ApiError::AdminDisabled(path.to_string()));
     };
     let given = headers
         .get(header::AUTHORIZATION)

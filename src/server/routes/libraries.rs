@@ -112,9 +112,12 @@ pub async fn timeline(
 ) -> Result<Response, ApiError> {
     let loaded = state.library(&id)?;
     let lib = loaded.lib();
-    let s = lib
-        .resolve_state_text(&q.state)
-        .ok_or_else(|| ApiError::invalid("state", format!("unknown state {:?}", q.state)))?;
+    let s = lib.resolve_state_text(&q.state).ok_or_else(|| {
+        ApiError::invalid(
+            "state",
+            format!("unknown state {:?}: {}", q.state, lib.state_hint()),
+        )
+    })?;
     let p = lib
         .policy_by_name(&q.policy)
         .ok_or_else(|| ApiError::invalid("policy", format!("unknown policy {:?}", q.policy)))?;
