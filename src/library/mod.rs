@@ -624,12 +624,39 @@ impl Library {
     /// # Errors
     /// `k` not answered by this library (see [`Library::check_order`]).
     pub fn weights(&self, discount: &Discount, k: Order) -> Result<Vec<f64>, InputError> {
+        // Never stopped.
+        Ok(self
+            .weights_until(discount, k, &|| false)?
+            .unwrap_or_default())
+    }
+
+    /// [`Library::weights`], giving up (`Ok(None)`) as soon as `stop` says
+    /// the weights are no longer wanted (see
+    /// [`crate::maths::weights::weights_until`]).
+    ///
+    /// # Errors
+    /// `k` not answered by this library (see [`Library::check_order`]).
+    pub fn weights_until(
+        &self,
+        discount: &Discount,
+        k: Order,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<Option<Vec<f64>>, InputError> {
         self.check_order(k)?;
-        let f = crate::maths::weights::weights(discount, k, self.horizon);
-        match (&self.laplace, k) {
-            (Some(l), Order::Post(k)) => Ok(l.inverter.fit(k.get(), &f)),
-            _ => Ok(f),
-        }
+        let Ok(f) = crate::maths::weights::weights_until(discount, k, self.horizon, stop) else {
+            return Ok(None);
+        };
+        Ok(Some(match (&self.laplace, k) {
+            (Some(l), Order::Post(k)) => l.inverter.fit(k.get(), &f),
+            _ => f,
+        }))
+    }
+
+    /// The work the weights of `(discount, k)` are on this library (see
+    /// [`crate::maths::weights::cost`]): a server computes costly ones off
+    /// its async threads.
+    pub fn weights_cost(&self, discount: &Discount, k: Order) -> usize {
+        crate::maths::weights::cost(discount, k, self.horizon)
     }
 
     /// The row a value of `policy` at `state` is read from: its exact

@@ -71,13 +71,67 @@ pub fn weights(d: &Discount, k: Order, horizon: usize) -> Vec<f64> {
 /// Any spec, including shifted ones (negative window ends or piecewise
 /// points), gives finite values in `[0, max f]` up to rounding.
 pub fn weights_into(d: &Discount, k: Order, out: &mut [f64]) {
+    // Never stopped: the computation runs to its end.
+    let _complete = weights_into_until(d, k, out, &|| false);
+}
+
+/// Asked for weights that were no longer wanted: `stop` answered `true`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Stopped;
+
+/// [`weights`], asking `stop` every few τ of the costly kinds (quadrature:
+/// exponential and hyperbolic shapes, and mixtures of them) whether the
+/// result is still wanted, and giving up if not: a request past its deadline
+/// or whose client went away stops within one check's work (64 τ of one
+/// quadrature, well under a millisecond).
+///
+/// # Errors
+/// [`Stopped`] when `stop` said so.
+pub fn weights_until(
+    d: &Discount,
+    k: Order,
+    horizon: usize,
+    stop: &dyn Fn() -> bool,
+) -> Result<Vec<f64>, Stopped> {
+    let mut out = vec![0.0; horizon];
+    weights_into_until(d, k, &mut out, stop)?;
+    Ok(out)
+}
+
+/// τ between two questions to `stop`.
+const STOP_EVERY: usize = 64;
+
+fn weights_into_until(
+    d: &Discount,
+    k: Order,
+    out: &mut [f64],
+    stop: &dyn Fn() -> bool,
+) -> Result<(), Stopped> {
     match k {
         Order::Exact => {
             for (i, o) in out.iter_mut().enumerate() {
                 *o = exact_value(d, (i + 1) as f64);
             }
+            Ok(())
         }
-        Order::Post(k) => post_into(d, k.get(), out),
+        Order::Post(k) => post_into(d, k.get(), out, stop),
+    }
+}
+
+/// How much work the weights of `d` at `k` over `horizon` are, in units of
+/// one quadrature at one τ (about a microsecond); the closed forms count
+/// an eighth of that per τ.
+pub fn cost(d: &Discount, k: Order, horizon: usize) -> usize {
+    fn quadratures(d: &Discount) -> usize {
+        match d {
+            Discount::Exponential { .. } | Discount::Hyperbolic { .. } => 1,
+            Discount::Mixture { terms } => terms.iter().map(|(_, t)| quadratures(t)).sum(),
+            _ => 0,
+        }
+    }
+    match k {
+        Order::Exact => horizon / 8,
+        Order::Post(_) => horizon.saturating_mul(quadratures(d)).max(horizon / 8),
     }
 }
 
@@ -202,8 +256,13 @@ fn piecewise_value(points: &[(f64, f64)], x: f64) -> f64 {
     fa + (fb - fa) * ((x - xa) / (xb - xa))
 }
 
-/// Fills `out` with `F_k` for integer `k ≥ 1`.
-fn post_into(d: &Discount, k: u32, out: &mut [f64]) {
+/// Fills `out` with `F_k` for integer `k ≥ 1`, unless `stop` says to give up.
+fn post_into(
+    d: &Discount,
+    k: u32,
+    out: &mut [f64],
+    stop: &dyn Fn() -> bool,
+) -> Result<(), Stopped> {
     match d {
         Discount::Horizon { steps, deadline } => {
             let end = deadline.map_or(*steps, |dl| steps.min(dl));
@@ -223,7 +282,7 @@ fn post_into(d: &Discount, k: u32, out: &mut [f64]) {
         }
         Discount::Exponential { gamma, deadline } => {
             let sigma = -gamma.ln();
-            quadrature_into(Shape::Exponential { sigma }, *deadline, k, out);
+            quadrature_into(Shape::Exponential { sigma }, *deadline, k, out, stop)?;
         }
         Discount::Hyperbolic {
             rate,
@@ -238,7 +297,8 @@ fn post_into(d: &Discount, k: u32, out: &mut [f64]) {
                 *deadline,
                 k,
                 out,
-            );
+                stop,
+            )?;
         }
         Discount::Mixture { terms } => {
             out.fill(0.0);
@@ -247,13 +307,14 @@ fn post_into(d: &Discount, k: u32, out: &mut [f64]) {
                 if *w == 0.0 {
                     continue;
                 }
-                post_into(term, k, &mut scratch);
+                post_into(term, k, &mut scratch, stop)?;
                 for (o, s) in out.iter_mut().zip(&scratch) {
                     *o += w * s;
                 }
             }
         }
     }
+    Ok(())
 }
 
 /// `S(b) = P[T* > b] = P[Poisson(kτ/b) ≥ k]` and its complement, as
@@ -857,11 +918,17 @@ impl LogIntegrand {
 }
 
 /// `F_k` of an exponential or hyperbolic shape, by quadrature in v = ln u.
-fn quadrature_into(shape: Shape, deadline: Option<f64>, k: u32, out: &mut [f64]) {
+fn quadrature_into(
+    shape: Shape,
+    deadline: Option<f64>,
+    k: u32,
+    out: &mut [f64],
+    stop: &dyn Fn() -> bool,
+) -> Result<(), Stopped> {
     if let Some(dl) = deadline {
         if dl.is_nan() || dl <= 0.0 {
             out.fill(0.0);
-            return;
+            return Ok(());
         }
     }
     let kf = f64::from(k);
@@ -870,6 +937,9 @@ fn quadrature_into(shape: Shape, deadline: Option<f64>, k: u32, out: &mut [f64])
     let layout = Layout::for_order(k);
     let mut previous_mode = 0.0;
     for (i, o) in out.iter_mut().enumerate() {
+        if i % STOP_EVERY == 0 && stop() {
+            return Err(Stopped);
+        }
         let tau = (i + 1) as f64;
         let li = LogIntegrand {
             k: kf,
@@ -883,6 +953,7 @@ fn quadrature_into(shape: Shape, deadline: Option<f64>, k: u32, out: &mut [f64])
         previous_mode = vm;
         *o = value.max(0.0);
     }
+    Ok(())
 }
 
 /// Newton steps below this (in v) end the search for the mode: the

@@ -3,6 +3,7 @@
 //! without parsing it or looking it up, one decision buffer for all, and each
 //! item's failure answered in its place.
 
+use super::cancel::Cancel;
 use super::decision::{
     cached_weights, check_id, decide_with, resolve_k, resolve_state, resolve_subset, write_decision,
 };
@@ -94,6 +95,8 @@ struct LastSpec<'a> {
 
 /// What answering a batch reuses from item to item.
 struct BatchScratch<'a> {
+    /// Whether the batch is still wanted.
+    cancel: &'a Cancel,
     last: Option<LastSpec<'a>>,
     decision: Decision,
     /// The state `decision` was made at.
@@ -119,7 +122,7 @@ fn decide_batch_item<'a>(
             let parsed = Discount::from_json(&reparse(req.discount, "discount")?, "discount")?;
             let k_value = req.k.map(|k| reparse(k, "k")).transpose()?;
             let order = resolve_k(lib, k_value.as_ref())?;
-            let weights = cached_weights(state, loaded, order, parsed)?;
+            let weights = cached_weights(state, loaded, order, parsed, scratch.cancel)?;
             slot.insert(LastSpec {
                 discount,
                 k,
@@ -222,6 +225,7 @@ pub fn run_batch(
     state: &AppState,
     loaded: &Arc<LoadedLibrary>,
     body: &[u8],
+    cancel: &Cancel,
 ) -> Result<Vec<u8>, ApiError> {
     let req: BatchRequest = parse_json(body)?;
     let n = req.requests.len();
@@ -233,6 +237,7 @@ pub fn run_batch(
     }
     let lib = loaded.lib();
     let mut scratch = BatchScratch {
+        cancel,
         last: None,
         decision: Decision::with_capacity(lib.default_k(), lib.policies().len()),
         state: 0,
@@ -241,6 +246,9 @@ pub fn run_batch(
     let mut out = Vec::with_capacity(1024);
     out.extend_from_slice(b"{\"results\":[");
     for (i, raw) in req.requests.iter().enumerate() {
+        if cancel.is_cancelled() {
+            return Err(ApiError::Timeout);
+        }
         if i > 0 {
             out.push(b',');
         }

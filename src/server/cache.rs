@@ -2,7 +2,6 @@
 //! computed once and shared by every request that asks for it.
 
 use crate::maths::discount::{Discount, Order};
-use crate::maths::InputError;
 use dashmap::DashMap;
 use std::hash::{Hash, Hasher};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -114,28 +113,29 @@ impl WeightCache {
         }
     }
 
-    /// The weights of `key`, computed by `compute` on a miss.
-    ///
-    /// # Errors
-    /// Whatever `compute` returns; errors are not cached.
-    pub fn get_or_compute(
-        &self,
-        key: WeightKey,
-        compute: impl FnOnce(&Discount, Order) -> Result<Vec<f64>, InputError>,
-    ) -> Result<Arc<[f64]>, InputError> {
-        if let Some(w) = self.map.get(&key) {
-            self.hits.fetch_add(1, Ordering::Relaxed);
-            return Ok(Arc::clone(w.value()));
+    /// The weights of `key`, if cached (counted as a hit or a miss).
+    pub fn get(&self, key: &WeightKey) -> Option<Arc<[f64]>> {
+        match self.map.get(key) {
+            Some(w) => {
+                self.hits.fetch_add(1, Ordering::Relaxed);
+                Some(Arc::clone(w.value()))
+            }
+            None => {
+                self.misses.fetch_add(1, Ordering::Relaxed);
+                None
+            }
         }
-        self.misses.fetch_add(1, Ordering::Relaxed);
-        let weights: Arc<[f64]> = compute(&key.discount, key.k)?.into();
+    }
+
+    /// Keeps `weights` for `key` (dropping about half of the entries first
+    /// when full; nothing when the capacity is 0).
+    pub fn insert(&self, key: WeightKey, weights: Arc<[f64]>) {
         if self.capacity > 0 {
             if self.map.len() >= self.capacity {
                 self.evict();
             }
-            self.map.insert(key, Arc::clone(&weights));
+            self.map.insert(key, weights);
         }
-        Ok(weights)
     }
 
     fn evict(&self) {
@@ -185,14 +185,13 @@ mod tests {
         }
     }
 
-    /// A second lookup of one key is a hit and does not recompute.
+    /// A second lookup of one key is a hit and gives what was kept.
     #[test]
     fn second_lookup_hits() {
         let c = WeightCache::new(8);
-        let w = c.get_or_compute(key(3.0), |_, _| Ok(vec![1.0, 2.0]));
-        assert_eq!(w.as_deref().ok(), Some(&[1.0, 2.0][..]));
-        let again = c.get_or_compute(key(3.0), |_, _| Ok(vec![9.0]));
-        assert_eq!(again.as_deref().ok(), Some(&[1.0, 2.0][..]));
+        assert!(c.get(&key(3.0)).is_none());
+        c.insert(key(3.0), vec![1.0, 2.0].into());
+        assert_eq!(c.get(&key(3.0)).as_deref(), Some(&[1.0, 2.0][..]));
         assert_eq!((c.hits(), c.misses()), (1, 1));
     }
 
@@ -201,18 +200,16 @@ mod tests {
     fn stays_bounded() {
         let c = WeightCache::new(16);
         for i in 0..1000 {
-            let _ = c.get_or_compute(key(f64::from(i)), |_, _| Ok(vec![0.0]));
+            c.insert(key(f64::from(i)), vec![0.0].into());
             assert!(c.len() <= 16);
         }
     }
 
-    /// Errors pass through and are not cached.
+    /// A cache of capacity 0 keeps nothing.
     #[test]
-    fn errors_are_not_cached() {
-        let c = WeightCache::new(8);
-        assert!(c
-            .get_or_compute(key(1.0), |_, _| Err(InputError::new("k", "no")))
-            .is_err());
+    fn capacity_zero_keeps_nothing() {
+        let c = WeightCache::new(0);
+        c.insert(key(1.0), vec![0.0].into());
         assert!(c.is_empty());
     }
 }

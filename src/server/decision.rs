@@ -4,6 +4,7 @@
 //! over the source's rows, write the decision JSON.
 
 use super::cache::WeightKey;
+use super::cancel::Cancel;
 use super::error::ApiError;
 use super::registry::LoadedLibrary;
 use super::state::AppState;
@@ -69,21 +70,55 @@ pub fn resolve_subset(
     Ok(Some(idx))
 }
 
-/// The weights of `(discount, k)` on `loaded`, from the cache.
+/// Weights costing more than this (see [`Library::weights_cost`]: about a
+/// microsecond each, so a few milliseconds) are computed off the async
+/// threads, where a timeout or a client going away can stop them.
+const INLINE_WEIGHT_COST: usize = 4096;
+
+/// The weights of `(discount, k)` on `loaded`, from the cache or computed
+/// here, giving up when `cancel` says so (then the request's own timeout
+/// answers it). For work already off the async threads.
 pub fn cached_weights(
     state: &AppState,
     loaded: &LoadedLibrary,
     k: Order,
     discount: Discount,
+    cancel: &Cancel,
 ) -> Result<Arc<[f64]>, ApiError> {
     let key = WeightKey {
         library: loaded.uid(),
         k,
         discount,
     };
-    Ok(state.cache().get_or_compute(key, |d, k| {
-        loaded.lib().weights(d, k).map(without_trailing_zeros)
-    })?)
+    if let Some(w) = state.cache().get(&key) {
+        return Ok(w);
+    }
+    let weights: Arc<[f64]> = loaded
+        .lib()
+        .weights_until(&key.discount, k, &|| cancel.is_cancelled())?
+        .map(without_trailing_zeros)
+        .ok_or(ApiError::Timeout)?
+        .into();
+    state.cache().insert(key, Arc::clone(&weights));
+    Ok(weights)
+}
+
+/// [`cached_weights`] for an async handler: costly weights are computed on
+/// a blocking thread, stopped when the handler's future is dropped.
+pub async fn weights_for(
+    state: &AppState,
+    loaded: &Arc<LoadedLibrary>,
+    k: Order,
+    discount: Discount,
+) -> Result<Arc<[f64]>, ApiError> {
+    if loaded.lib().weights_cost(&discount, k) <= INLINE_WEIGHT_COST {
+        return cached_weights(state, loaded, k, discount, &Cancel::never());
+    }
+    let (cancel, _stops_when_dropped) = Cancel::new();
+    let (st, lib) = (state.clone(), Arc::clone(loaded));
+    tokio::task::spawn_blocking(move || cached_weights(&st, &lib, k, discount, &cancel))
+        .await
+        .map_err(|e| ApiError::Internal(format!("weights task failed: {e}")))?
 }
 
 /// Weights with their trailing zeros dropped: a value is a dot product over
@@ -109,20 +144,31 @@ pub fn decide_with(
     decide_into(&AtState::new(loaded.lib(), s), k, weights, subset, out);
 }
 
-/// The decision at a resolved state, with cached weights, counted.
-pub fn decide_at(
+/// The decision at a resolved state, with weights from [`weights_for`], counted.
+pub async fn decide_at(
     state: &AppState,
-    loaded: &LoadedLibrary,
+    loaded: &Arc<LoadedLibrary>,
     s: usize,
     k: Order,
     discount: Discount,
     subset: Option<&[usize]>,
 ) -> Result<Decision, ApiError> {
-    let weights = cached_weights(state, loaded, k, discount)?;
+    let weights = weights_for(state, loaded, k, discount).await?;
+    Ok(decide_counted(loaded, s, k, &weights, subset))
+}
+
+/// The decision at a resolved state with these weights, counted.
+pub fn decide_counted(
+    loaded: &LoadedLibrary,
+    s: usize,
+    k: Order,
+    weights: &[f64],
+    subset: Option<&[usize]>,
+) -> Decision {
     let mut d = Decision::with_capacity(k, loaded.lib().policies().len());
-    decide_with(loaded, s, k, &weights, subset, &mut d);
+    decide_with(loaded, s, k, weights, subset, &mut d);
     loaded.decisions().record(d.chosen);
-    Ok(d)
+    d
 }
 
 /// Appends the decision JSON of `d`, made at state `s` of `loaded`, echoing `id`.

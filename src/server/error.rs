@@ -154,7 +154,7 @@ impl ApiError {
             ApiError::ReloadFailed(m) => format!("{m}; the libraries in service are unchanged"),
             ApiError::EpisodesFull => "the episode table is full: end episodes with DELETE /v1/episodes/{id}, or retry later".into(),
             ApiError::NotReady => "the libraries are still loading; retry shortly".into(),
-            ApiError::Timeout => "the request took longer than the service's timeout; ask for less work (fewer items, fewer steps)".into(),
+            ApiError::Timeout => "the request took longer than the service's timeout (--request-timeout) and its work was stopped: split the batch or ask for fewer steps, or raise the limit; the same request will time out again".into(),
             ApiError::Overloaded => "the service is answering as many requests as it is configured to (--max-concurrent-requests); retry after the Retry-After delay".into(),
             ApiError::Internal(_) => "the service failed to answer this request; it has been logged".into(),
         }
@@ -237,7 +237,8 @@ impl IntoResponse for ApiError {
                     HeaderValue::from(EPISODES_FULL_RETRY_AFTER_SECS),
                 );
             }
-            ApiError::NotReady | ApiError::Timeout | ApiError::Overloaded => {
+            // Not a timeout: the same request would time out again.
+            ApiError::NotReady | ApiError::Overloaded => {
                 headers.insert(header::RETRY_AFTER, HeaderValue::from(1u64));
             }
             ApiError::Unauthorized => {

@@ -17,7 +17,8 @@
 //! - `decision`: the decision path (state, order and subset resolved; cached
 //!   weights; the decision over the source's rows; its JSON).
 //! - `batch`: the batch path.
-//! - `cache`: the weight cache. `episode_table`: live episodes.
+//! - `cache`: the weight cache. `cancel`: work that stops with its request.
+//!   `episode_table`: live episodes.
 //! - `metrics`: the counters and their text. `layers`: request ids, spans,
 //!   metrics, timeout and concurrency around every handler.
 //! - `app`: the router of every route and its layers, and [`run`].
@@ -27,6 +28,7 @@
 mod app;
 mod batch;
 mod cache;
+mod cancel;
 mod config;
 mod decision;
 mod episode_table;

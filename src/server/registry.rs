@@ -2,6 +2,7 @@
 //! whole set a [`Registry`] that is swapped whole on reload, and
 //! [`load_directory`], which reads a library directory.
 
+use super::cancel::Cancel;
 use super::metrics::DecisionCounters;
 use crate::library::{Library, LibraryError};
 use std::path::{Path, PathBuf};
@@ -102,6 +103,17 @@ pub const REFERENCE_ID: &str = "fig5";
 /// # Errors
 /// A file that fails to load, two files with one stem, or no library file.
 pub fn load_directory(dir: &Path) -> Result<Vec<(String, Library)>, LibraryError> {
+    load_directory_until(dir, &Cancel::never())
+}
+
+/// [`load_directory`], giving up between files once `cancel` says so.
+///
+/// # Errors
+/// As [`load_directory`], and an abandoned load.
+pub fn load_directory_until(
+    dir: &Path,
+    cancel: &Cancel,
+) -> Result<Vec<(String, Library)>, LibraryError> {
     let fail =
         |source: &Path, problem: String| LibraryError::new(source.display().to_string(), problem);
     if !dir.exists() {
@@ -154,6 +166,14 @@ pub fn load_directory(dir: &Path) -> Result<Vec<(String, Library)>, LibraryError
     }
     files
         .into_iter()
-        .map(|(id, path)| Library::load(&path).map(|lib| (id, lib)))
+        .map(|(id, path)| {
+            if cancel.is_cancelled() {
+                return Err(fail(
+                    dir,
+                    "the reload was abandoned: its request went away".into(),
+                ));
+            }
+            Library::load(&path).map(|lib| (id, lib))
+        })
         .collect()
 }

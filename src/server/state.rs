@@ -3,11 +3,12 @@
 //! of a library by id.
 
 use super::cache::WeightCache;
+use super::cancel::Cancel;
 use super::config::Config;
 use super::episode_table::Episodes;
 use super::error::ApiError;
 use super::metrics::{Metrics, ReloadTrigger};
-use super::registry::{load_directory, LoadedLibrary, Registry};
+use super::registry::{load_directory_until, LoadedLibrary, Registry};
 use crate::library::{Library, LibraryError};
 use arc_swap::ArcSwap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -140,7 +141,10 @@ impl AppState {
     pub async fn reload(&self) -> Result<Vec<String>, LibraryError> {
         let _guard = self.0.reload.lock().await;
         let dir = self.0.config.policies_dir.clone();
-        let libs = tokio::task::spawn_blocking(move || load_directory(&dir))
+        // Dropped with this future (a timed-out or abandoned admin request):
+        // the load stops between files and nothing is installed.
+        let (cancel, _stops_when_dropped) = Cancel::new();
+        let libs = tokio::task::spawn_blocking(move || load_directory_until(&dir, &cancel))
             .await
             .map_err(|e| {
                 LibraryError::new(

@@ -196,7 +196,8 @@ async fn default_limit_admits_concurrent_requests() {
 }
 
 /// A request not answered within the timeout (here: its body never comes)
-/// gets 503 with `Retry-After`, soon after the timeout.
+/// gets 503 soon after the timeout, without `Retry-After` (the same request
+/// would time out again), and a detail that says what to change.
 #[tokio::test]
 async fn request_timeout_is_503() {
     let app = spawn_app_with(|c| c.request_timeout = Duration::from_millis(300)).await;
@@ -213,9 +214,14 @@ async fn request_timeout_is_503() {
         reply.header("content-type"),
         Some("application/problem+json")
     );
-    assert_eq!(reply.header("retry-after"), Some("1"));
+    assert_eq!(reply.header("retry-after"), None);
     let p: Value = serde_json::from_slice(&reply.body).expect("a problem");
     assert_eq!(p["type"], "https://fechner.dev/problems/timeout");
+    let detail = p["detail"].as_str().unwrap_or("");
+    assert!(
+        detail.contains("split the batch") && detail.contains("raise the limit"),
+        "{detail}"
+    );
 }
 
 /// Configured body limits hold per route: 413 past the general limit, while

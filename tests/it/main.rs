@@ -7,6 +7,8 @@ mod support;
 
 mod api_examples;
 mod browser;
+#[cfg(target_os = "linux")]
+mod cancel;
 mod cli;
 mod deploy;
 mod details;

@@ -2,6 +2,7 @@
 
 use crate::maths::discount::Discount;
 use crate::server::batch::run_batch;
+use crate::server::cancel::Cancel;
 use crate::server::decision::{
     check_id, decide_at, json_response, resolve_k, resolve_state, resolve_subset, write_decision,
 };
@@ -43,30 +44,25 @@ pub async fn decide(
     let discount = Discount::from_json(&req.discount, "discount")?;
     let k = resolve_k(lib, req.k.as_ref())?;
     let subset = resolve_subset(lib, req.policies.as_deref())?;
-    let decision = decide_at(&state, &loaded, s, k, discount, subset.as_deref())?;
+    let decision = decide_at(&state, &loaded, s, k, discount, subset.as_deref()).await?;
     let mut body = Vec::with_capacity(128 * (decision.values.len() + 1));
     write_decision(&loaded, s, &decision, req.id.as_deref(), &mut body);
     Ok(json_response(body))
 }
 
-/// Batches with bodies at least this long are answered off the async
-/// threads (about 64 items).
-const BLOCKING_BATCH_BYTES: usize = 4096;
-
-/// `POST /v1/libraries/{id}/decide/batch`.
+/// `POST /v1/libraries/{id}/decide/batch`, answered off the async threads
+/// and stopped, between items, when the request's future is dropped (its
+/// timeout fired or its client went away).
 pub async fn batch(
     State(state): State<AppState>,
     PathParam(id): PathParam<String>,
     JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
     let loaded = state.library(&id)?;
-    let body = if bytes.len() >= BLOCKING_BATCH_BYTES {
-        let st = state.clone();
-        tokio::task::spawn_blocking(move || run_batch(&st, &loaded, &bytes))
-            .await
-            .map_err(|e| ApiError::Internal(format!("batch task failed: {e}")))??
-    } else {
-        run_batch(&state, &loaded, &bytes)?
-    };
+    let (cancel, _stops_when_dropped) = Cancel::new();
+    let st = state.clone();
+    let body = tokio::task::spawn_blocking(move || run_batch(&st, &loaded, &bytes, &cancel))
+        .await
+        .map_err(|e| ApiError::Internal(format!("batch task failed: {e}")))??;
     Ok(json_response(body))
 }

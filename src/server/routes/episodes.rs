@@ -58,7 +58,7 @@ pub async fn start(
     let s = resolve_state(lib, &req.state)?;
     let discount = Discount::from_json(&req.discount, "discount")?;
     let k = resolve_k(lib, req.k.as_ref())?;
-    let decision = decide_at(&state, &loaded, s, k, discount.clone(), None)?;
+    let decision = decide_at(&state, &loaded, s, k, discount.clone(), None).await?;
     let episode = random_id();
     if !state
         .episodes()
@@ -85,7 +85,7 @@ pub async fn step(
     let (t, discount, k) = episodes
         .advance(&id)
         .ok_or_else(|| ApiError::UnknownEpisode(id.clone()))?;
-    let decision = decide_at(&state, &loaded, s, k, discount, None)?;
+    let decision = decide_at(&state, &loaded, s, k, discount, None).await?;
     let body = episode_body(&id, t, &loaded, s, &decision);
     Ok(json_response(body))
 }

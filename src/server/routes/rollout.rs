@@ -4,7 +4,8 @@
 
 use crate::maths::discount::{Discount, Order};
 use crate::maths::rng::SplitMix64;
-use crate::server::decision::{decide_at, resolve_k, resolve_state};
+use crate::server::cancel::Cancel;
+use crate::server::decision::{cached_weights, decide_counted, resolve_k, resolve_state};
 use crate::server::error::ApiError;
 use crate::server::extract::{JsonBody, PathParam};
 use crate::server::registry::LoadedLibrary;
@@ -87,20 +88,42 @@ pub async fn rollout(
     };
     let seed = req.seed.unwrap_or(0);
     let st = state.clone();
-    tokio::task::spawn_blocking(move || run(&st, &loaded, start, discount, k, max_steps, seed))
+    let (cancel, _stops_when_dropped) = Cancel::new();
+    let run_spec = Run {
+        start,
+        discount,
+        k,
+        max_steps,
+        seed,
+    };
+    tokio::task::spawn_blocking(move || run(&st, &loaded, run_spec, &cancel))
         .await
         .map_err(|e| ApiError::Internal(format!("rollout task failed: {e}")))?
 }
 
-fn run(
-    state: &AppState,
-    loaded: &Arc<LoadedLibrary>,
+/// What one rollout runs.
+struct Run {
     start: usize,
     discount: Discount,
     k: Order,
     max_steps: u64,
     seed: u64,
+}
+
+/// Runs a rollout, stopping between steps once `cancel` says so.
+fn run(
+    state: &AppState,
+    loaded: &Arc<LoadedLibrary>,
+    spec: Run,
+    cancel: &Cancel,
 ) -> Result<Response, ApiError> {
+    let Run {
+        start,
+        discount,
+        k,
+        max_steps,
+        seed,
+    } = spec;
     let lib = loaded.lib();
     let Some(model) = lib.model() else {
         return Err(ApiError::invalid("", "this library has no model"));
@@ -118,7 +141,11 @@ fn run(
             terminated = true;
             break;
         }
-        let decision = decide_at(state, loaded, s, k, discount.shifted(t), None)?;
+        if cancel.is_cancelled() {
+            return Err(ApiError::Timeout);
+        }
+        let weights = cached_weights(state, loaded, k, discount.shifted(t), cancel)?;
+        let decision = decide_counted(loaded, s, k, &weights, None);
         let Some(policy) = decision.chosen.and_then(|p| lib.policies().get(p)) else {
             break;
         };
