@@ -5,6 +5,12 @@
 //! query string and when the page's own script changes the horizon input after the first
 //! picture (`then_steps=…`, an `input` event as a user's edit fires).
 //!
+//! A value the page does not accept (`gamma=1.5`, `steps=abc`, `k=0` in the link, or
+//! `then_steps=-3` typed after the first picture) is named in a message beside its
+//! control, and the map, the state selector and the timelines still show a picture: the
+//! default's for a value of the link, the last good one for an edit. The timeline caption
+//! names what is drawn (g(τ) for k = exact, g̃_k(τ*) with the value of k otherwise).
+//!
 //! Needs Debian's `chromium` package (`/usr/bin/chromium`, or the path in `CHROMIUM`).
 //! Without it the test prints why and passes, except under CI (`CI` set), where it fails.
 
@@ -161,6 +167,59 @@ fn parse(dom: String) -> Page {
     }
 }
 
+impl Page {
+    /// The text of the message beside control `id` (`#ID-msg`), "" when there is none.
+    fn message(&self, id: &str) -> String {
+        inner(&self.dom, &format!(r#"id="{id}-msg""#), "span")
+    }
+
+    /// Every control with a message beside it, as `(id, message)`.
+    fn messages(&self) -> Vec<(String, String)> {
+        [
+            "library", "kind", "steps", "rate", "gamma", "from", "to", "k", "state",
+        ]
+        .iter()
+        .map(|id| (id.to_string(), self.message(id)))
+        .filter(|(_, m)| !m.is_empty())
+        .collect()
+    }
+
+    /// Whether control `id` is marked as not accepted (`aria-invalid="true"`, class `invalid`).
+    fn marked_invalid(&self, id: &str) -> bool {
+        let tag = start_tag(&self.dom, &format!(r#" id="{id}""#)).unwrap_or_default();
+        attribute(&tag, "aria-invalid").as_deref() == Some("true")
+            && attribute(&tag, "class").is_some_and(|c| c.split(' ').any(|c| c == "invalid"))
+    }
+
+    /// The options of the state selector.
+    fn state_options(&self) -> usize {
+        inner(&self.dom, r#"id="state""#, "select")
+            .matches("<option")
+            .count()
+    }
+
+    /// The timeline chart's caption, as HTML.
+    fn caption(&self) -> String {
+        inner(&self.dom, r#"id="timeline-caption""#, "figcaption")
+    }
+
+    /// The status line beside the map.
+    fn status(&self) -> String {
+        inner(&self.dom, r#"id="status""#, "p")
+    }
+}
+
+/// What lies between the start tag that contains `needle` and the next `</name>`.
+fn inner(dom: &str, needle: &str, name: &str) -> String {
+    let Some(at) = dom.find(needle) else {
+        return String::new();
+    };
+    let open = at + dom[at..].find('>').unwrap_or(0) + 1;
+    let close = format!("</{name}>");
+    let end = open + dom[open..].find(&close).unwrap_or(0);
+    dom[open..end].trim().to_string()
+}
+
 /// The whole start tag that contains `needle`.
 fn start_tag(dom: &str, needle: &str) -> Option<String> {
     let at = dom.find(needle)?;
@@ -181,11 +240,20 @@ fn attribute(tag: &str, name: &str) -> Option<String> {
 // The API, for the expected answers.
 
 async fn decide(http: &reqwest::Client, base: &str, steps: u32) -> String {
+    decide_with(
+        http,
+        base,
+        json!({"kind": "horizon", "steps": steps}),
+        json!("exact"),
+    )
+    .await
+}
+
+/// The policy `POST …/decide` chooses at fig5's start under `discount` and `k`.
+async fn decide_with(http: &reqwest::Client, base: &str, discount: Value, k: Value) -> String {
     let resp = http
         .post(format!("{base}/v1/libraries/fig5/decide"))
-        .json(
-            &json!({"state": "0,0", "discount": {"kind": "horizon", "steps": steps}, "k": "exact"}),
-        )
+        .json(&json!({"state": "0,0", "discount": discount, "k": k}))
         .send()
         .await
         .expect("POST decide");
@@ -242,6 +310,16 @@ async fn page_shows_the_decision_as_the_horizon_changes() {
         "one map cell per state of the gridworld:\n{}",
         first.dom
     );
+    assert_eq!(
+        first.messages(),
+        vec![],
+        "a good link: no message beside any control"
+    );
+    assert!(
+        first.caption().contains("Exact timelines g(τ)"),
+        "k = exact: the caption names the exact timeline: {}",
+        first.caption()
+    );
     assert_eq!(second.chosen, long, "horizon 40 from the query string");
     assert_eq!(
         edited.chosen, long,
@@ -252,6 +330,157 @@ async fn page_shows_the_decision_as_the_horizon_changes() {
         vec![short, long],
         "the page showed horizon 10's choice, then horizon 40's ({} updates)",
         edited.updates
+    );
+    drop(server);
+}
+
+/// The map, the state selector and the caption of a page that shows a picture of fig5.
+fn assert_full_picture(page: &Page, states: usize, what: &str) {
+    assert!(
+        page.updates >= 1,
+        "{what}: no picture was drawn:\n{}",
+        page.dom
+    );
+    assert_eq!(page.cells, states, "{what}: the map has every state");
+    assert_eq!(
+        page.state_options(),
+        states,
+        "{what}: the state selector has every state"
+    );
+    assert!(
+        page.dom.contains(r#"id="selected-state">0,0<"#),
+        "{what}: the start is selected:\n{}",
+        page.dom
+    );
+    assert!(
+        page.caption()
+            .contains("at state <strong>0,0</strong>, policies A, B, C, D, E"),
+        "{what}: the caption names the state and the policies: {}",
+        page.caption()
+    );
+}
+
+/// A bad value in the link is named beside its control and replaced by the control's
+/// default, so the first picture is drawn; a bad value typed after the first picture is
+/// marked invalid and the picture stays the last good one.
+#[tokio::test(flavor = "multi_thread")]
+async fn bad_values_are_named_beside_their_controls_and_the_picture_stays() {
+    let Some(browser) = chromium() else { return };
+    let server = Server::start(None);
+    let base = server.base.clone();
+    let http = reqwest::Client::new();
+    let states = state_count(&http, &base).await;
+    let exact = json!("exact");
+    let gamma_default = decide_with(
+        &http,
+        &base,
+        json!({"kind": "exponential", "gamma": 0.95}),
+        exact.clone(),
+    )
+    .await;
+    let steps_default = decide(&http, &base, 20).await;
+    let k_default = decide_with(
+        &http,
+        &base,
+        json!({"kind": "horizon", "steps": 10}),
+        json!(30),
+    )
+    .await;
+    let short = decide(&http, &base, 10).await;
+
+    let url = |query: &str| format!("{base}/?library=fig5&state=0,0&{query}");
+    let urls = [
+        url("kind=exponential&gamma=1.5&k=exact"),
+        url("kind=horizon&steps=abc&k=exact"),
+        url("kind=horizon&steps=10&k=0"),
+        url("kind=horizon&steps=10&k=exact&then_steps=-3"),
+    ];
+    let [gamma, steps, k, typed] =
+        tokio::task::spawn_blocking(move || urls.map(|u| load(&browser, &u)))
+            .await
+            .expect("the browser runs");
+
+    // gamma=1.5: γ must be in (0, 1); the page shows γ = 0.95, its default.
+    assert_eq!(
+        gamma.messages(),
+        vec![(
+            "gamma".to_string(),
+            "The link's gamma=1.5 is not accepted: it must be a number in (0, 1); showing 0.95."
+                .to_string()
+        )],
+        "gamma=1.5: the message beside γ"
+    );
+    assert!(!gamma.marked_invalid("gamma"), "γ holds its default, 0.95");
+    assert_full_picture(&gamma, states, "gamma=1.5");
+    assert_eq!(
+        gamma.chosen, gamma_default,
+        "gamma=1.5: the choice under γ = 0.95"
+    );
+    assert!(
+        gamma
+            .caption()
+            .starts_with("<strong>Exact timelines g(τ)</strong>"),
+        "{}",
+        gamma.caption()
+    );
+
+    // steps=abc: the horizon is 20, its default, not 0.
+    assert_eq!(
+        steps.message("steps"),
+        "The link's steps=abc is not accepted: it must be an integer ≥ 0; showing 20.",
+        "steps=abc: the message beside the horizon steps"
+    );
+    assert_full_picture(&steps, states, "steps=abc");
+    assert_eq!(
+        steps.chosen, steps_default,
+        "steps=abc: the choice under horizon 20"
+    );
+
+    // k=0: k is 30, fig5's default, and the chart shows the Post-k timelines of k = 30.
+    assert_eq!(
+        k.message("k"),
+        "The link's k=0 is not accepted: it must be an integer from 1 to 1000, or exact; showing 30.",
+        "k=0: the message beside k"
+    );
+    assert_full_picture(&k, states, "k=0");
+    assert_eq!(k.chosen, k_default, "k=0: the choice under k = 30");
+    assert!(
+        k.caption()
+            .starts_with("<strong>Post-k timelines g̃<sub>k</sub>(τ*), k = 30</strong>"),
+        "k = 30: the caption names g̃_k and k: {}",
+        k.caption()
+    );
+
+    // then_steps=-3 after horizon 10's picture: marked, nothing sent, horizon 10's picture stays.
+    assert_eq!(
+        typed.message("steps"),
+        "must be an integer ≥ 0",
+        "-3 typed: the message beside the steps"
+    );
+    assert!(
+        typed.marked_invalid("steps"),
+        "-3 typed: the input is marked invalid:\n{}",
+        typed.dom
+    );
+    assert!(
+        typed.status().starts_with("not updated"),
+        "the status says so: {}",
+        typed.status()
+    );
+    assert_eq!(typed.updates, 1, "-3 typed: no second picture");
+    assert_eq!(
+        typed.history,
+        vec![short.clone()],
+        "-3 typed: only horizon 10's choice was shown"
+    );
+    assert_eq!(typed.chosen, short, "-3 typed: horizon 10's choice stays");
+    assert_full_picture(&typed, states, "then_steps=-3");
+    assert!(
+        typed
+            .caption()
+            .starts_with("<strong>Exact timelines g(τ)</strong>"),
+        "{}",
+        typed.caption()
     );
     drop(server);
 }
