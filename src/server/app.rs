@@ -50,6 +50,10 @@ pub fn app(state: AppState) -> Router {
             state.clone(),
             layers::limit_concurrency,
         ))
+        .route_layer(middleware::from_fn_with_state(
+            state.clone(),
+            layers::refuse_declared_oversize,
+        ))
         .route_layer(middleware::from_fn(layers::tag_route))
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
@@ -63,7 +67,10 @@ pub fn app(state: AppState) -> Router {
             TraceLayer::new_for_http()
                 .make_span_with(layers::request_span)
                 .on_request(())
-                .on_response(layers::log_response),
+                .on_response(layers::log_response)
+                // The one line per request is log_response's, 5xx included:
+                // no second line at ERROR for a 503.
+                .on_failure(()),
         )
         .layer(PropagateRequestIdLayer::x_request_id())
         .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))

@@ -11,6 +11,54 @@ use axum::response::{IntoResponse, Response};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+/// Most bytes of a refused body read and thrown away before its connection
+/// is closed (a lingering close, as nginx's): a client that writes its whole
+/// body before it reads (Python's urllib) then reads the 413 instead of
+/// meeting a reset connection.
+const LINGER_BYTES: usize = 64 << 20;
+/// Longest a refused body is read for.
+const LINGER_TIME: Duration = Duration::from_secs(5);
+
+/// Answers 413 at once, before any of the body is read, when the declared
+/// `Content-Length` is above the route's body limit; the body is then read
+/// and discarded, up to a bound, while the answer goes out.
+pub async fn refuse_declared_oversize(
+    State(state): State<AppState>,
+    req: Request,
+    next: Next,
+) -> Response {
+    let limit = state.config().body_limit_for(req.uri().path());
+    let declared = req
+        .headers()
+        .get(axum::http::header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    match declared {
+        Some(n) if n > limit as u64 => {
+            let body = req.into_body();
+            tokio::spawn(discard(body));
+            ApiError::PayloadTooLarge(limit).into_response()
+        }
+        _ => next.run(req).await,
+    }
+}
+
+/// Reads and drops a body, up to [`LINGER_BYTES`] or [`LINGER_TIME`].
+async fn discard(body: axum::body::Body) {
+    use http_body_util::BodyExt;
+    let mut body = body;
+    let mut read = 0usize;
+    let _ = tokio::time::timeout(LINGER_TIME, async {
+        while let Some(Ok(frame)) = body.frame().await {
+            read += frame.data_ref().map_or(0, |d| d.len());
+            if read > LINGER_BYTES {
+                break;
+            }
+        }
+    })
+    .await;
+}
+
 /// Answers 503 when the request takes longer than the configured timeout.
 pub async fn timeout(State(state): State<AppState>, req: Request, next: Next) -> Response {
     match tokio::time::timeout(state.config().request_timeout, next.run(req)).await {

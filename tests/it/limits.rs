@@ -361,3 +361,54 @@ async fn a_large_first_batch_item_is_answered() {
     assert_eq!(results, 10_000);
     assert_eq!(app.get("/healthz").await.status, 200);
 }
+
+/// A declared `Content-Length` above the limit is answered 413 at once,
+/// before any body is read: a client that sends its headers and waits for
+/// the answer gets it well before the request timeout.
+#[tokio::test]
+async fn a_declared_oversize_body_is_413_at_once() {
+    let app = spawn_app_with(|c| c.request_timeout = Duration::from_secs(10)).await;
+    let addr = app.base.trim_start_matches("http://").to_string();
+    let s = TcpStream::connect(&addr).await.expect("connect");
+    let head = format!(
+        "POST {DECIDE} HTTP/1.1\r\nhost: {addr}\r\ncontent-type: application/json\r\ncontent-length: {}\r\n\r\n",
+        10 << 20
+    );
+    raw::write_all(&s, head.as_bytes()).await.expect("write");
+    let t = Instant::now();
+    let reply = tokio::time::timeout(Duration::from_secs(5), read_reply(&s))
+        .await
+        .expect("an answer before the timeout");
+    assert_eq!(reply.status, 413);
+    assert!(t.elapsed() < Duration::from_secs(2), "{:?}", t.elapsed());
+    assert_eq!(reply.header("connection"), Some("close"));
+}
+
+/// A client that writes its whole oversized body before it reads (as
+/// Python's urllib does) still reads the 413: the server reads and discards
+/// the body (a lingering close) instead of resetting the connection.
+#[test]
+fn a_client_writing_its_whole_oversized_body_reads_the_413() {
+    use std::io::{Read, Write};
+    let server = crate::support::binary::Serve::builtin().start();
+    let body = vec![b' '; 4 << 20];
+    let mut s = std::net::TcpStream::connect(&server.addr).expect("connect");
+    s.set_write_timeout(Some(Duration::from_secs(20)))
+        .expect("timeout");
+    s.set_read_timeout(Some(Duration::from_secs(20)))
+        .expect("timeout");
+    let head = format!(
+        "POST /v1/libraries/fig5/decide HTTP/1.1\r\nhost: {}\r\ncontent-type: application/json\r\ncontent-length: {}\r\n\r\n",
+        server.addr,
+        body.len()
+    );
+    s.write_all(head.as_bytes()).expect("write the head");
+    s.write_all(&body)
+        .expect("the whole body is taken, not reset");
+    let mut answer = Vec::new();
+    let read = s.read_to_end(&mut answer);
+    let text = String::from_utf8_lossy(&answer);
+    assert!(read.is_ok(), "{read:?} after {text}");
+    assert!(text.starts_with("HTTP/1.1 413"), "{text}");
+    assert!(text.contains("1048576"), "{text}");
+}

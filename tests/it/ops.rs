@@ -303,11 +303,16 @@ impl JsonLogs {
     }
 
     /// SIGTERM, then the exit status; every line logged must be JSON.
-    fn stop(mut self) -> Option<i32> {
+    fn stop(self) -> Option<i32> {
+        self.stop_and_check(|_| {})
+    }
+
+    /// [`JsonLogs::stop`], giving each line logged after now to `check`.
+    fn stop_and_check(mut self, check: impl Fn(&Value)) -> Option<i32> {
         self.0.signal("TERM");
         let (code, _) = self.0.wait_exit(Duration::from_secs(10));
         for line in self.0.remaining_lines(Duration::from_secs(5)) {
-            json_line(&line);
+            check(&json_line(&line));
         }
         code
     }
@@ -386,6 +391,36 @@ async fn json_logs_carry_the_request_id() {
     assert_eq!(line["span"]["route"], "unmatched");
     assert_eq!(line["span"]["status"], 404);
     assert_eq!(server.stop(), Some(0));
+}
+
+/// A request that times out logs its one line (status 503), and no second
+/// line at ERROR: a timeout is the client's to fix, not a fault.
+#[cfg(unix)]
+#[tokio::test]
+async fn a_timeout_logs_one_line() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().expect("tempdir");
+    lay_out(dir.path(), Contents::Plain);
+    let mut server = JsonLogs(
+        Serve::new(dir.path())
+            .json_logs()
+            .args(["--request-timeout", "1"])
+            .start(),
+    );
+    // A body that never comes: the request times out.
+    let mut s = std::net::TcpStream::connect(&server.addr).expect("connect");
+    let head = format!(
+        "POST /v1/libraries/demo/decide HTTP/1.1\r\nhost: x\r\nx-request-id: slow-1\r\ncontent-type: application/json\r\ncontent-length: 50\r\n\r\n{{"
+    );
+    s.write_all(head.as_bytes()).expect("write");
+    let line = server.wait_for(|v| v["span"]["request_id"] == "slow-1");
+    assert_eq!(line["span"]["status"], 503, "{line}");
+    assert_eq!(line["level"], "INFO", "{line}");
+    drop(s);
+    let code = server.stop_and_check(|v| {
+        assert_ne!(v["level"], "ERROR", "a line at ERROR: {v}");
+    });
+    assert_eq!(code, Some(0));
 }
 
 /// SIGHUP through the real binary: a directory with a bad file is refused,
