@@ -292,7 +292,7 @@ mod tests {
     fn chain_merges_duplicate_outcomes_and_drops_done_ones() {
         let mdp = Mdp::from_json(&json!({
             "actions": ["a"],
-            "transitions": {"x": {"a": [[0.25, "x", 1.0, false], [0.25, "x", 1.0, false], [0.5, "y", 2.0, true]]}}
+            "transitions": {"x": {"a": [[0.25, "x", 1.0, false], [0.25, "x", 1.0, false], [0.5, "y", 2.0, true]]}, "y": {}}
         }))
         .expect("valid");
         let policy = Policy {

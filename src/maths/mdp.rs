@@ -75,10 +75,16 @@ impl Mdp {
     /// general MDP. Top-level fields other than those of the form (and `name`,
     /// `description`, `policies`) are refused.
     ///
-    /// Explicit `policies` map a state label to an action name or to a
-    /// distribution `{action: probability}`. A state a policy omits gets
-    /// [`Action::None`]. An entry for a terminal state is accepted but ignored:
-    /// the policy takes no action there ([`Action::None`]). Zero-probability
+    /// In the general form the states are the keys of `transitions`, in file
+    /// order, and every next state must be one of them (a next state that is
+    /// not is refused, with the path of its outcome).
+    ///
+    /// Explicit `policies` map a state label to an action name, to a
+    /// distribution `{action: probability}`, or to `null` where the policy
+    /// takes no action ([`Action::None`]). Every non-terminal state needs an
+    /// entry: a state a policy omits is refused, naming the policy and the
+    /// state. An entry for a terminal state is accepted but ignored: the
+    /// policy takes no action there ([`Action::None`]). Zero-probability
     /// entries of a distribution are dropped, and a distribution left with a
     /// single action becomes [`Action::Det`]. Probabilities (of transitions and
     /// of policies) are kept as written, not renormalised.
@@ -506,7 +512,7 @@ fn parse_general(top: &Map<String, Value>, name: String) -> Result<Mdp, InputErr
         actions.push(a.to_string());
     }
 
-    // States: the keys of transitions, then unlisted next states.
+    // States: the keys of transitions, in file order.
     let trans_value = top.get("transitions").ok_or_else(|| {
         InputError::new(
             "transitions",
@@ -520,8 +526,8 @@ fn parse_general(top: &Map<String, Value>, name: String) -> Result<Mdp, InputErr
             "no states: transitions is empty",
         ));
     }
-    let mut states: Vec<String> = trans_obj.keys().cloned().collect();
-    let mut label_index: HashMap<String, usize> = states
+    let states: Vec<String> = trans_obj.keys().cloned().collect();
+    let label_index: HashMap<String, usize> = states
         .iter()
         .enumerate()
         .map(|(i, s)| (s.clone(), i))
@@ -571,14 +577,14 @@ fn parse_general(top: &Map<String, Value>, name: String) -> Result<Mdp, InputErr
                 let next_label = as_label(&parts[1], &index_path(&op, 1))?;
                 let reward = as_number(&parts[2], &index_path(&op, 2))?;
                 let done = as_bool(&parts[3], &index_path(&op, 3))?;
-                let next = match label_index.get(&next_label) {
-                    Some(&i) => i,
-                    None => {
-                        let i = states.len();
-                        label_index.insert(next_label.clone(), i);
-                        states.push(next_label);
-                        i
-                    }
+                let Some(&next) = label_index.get(&next_label) else {
+                    return Err(InputError::new(
+                        op,
+                        format!(
+                            "next state {next_label:?} is not a state: every next state must be a key of transitions (list a terminal state as {}: {{}})",
+                            Value::String(next_label.clone())
+                        ),
+                    ));
                 };
                 sum += prob;
                 outcomes.push(Outcome {
@@ -603,10 +609,6 @@ fn parse_general(top: &Map<String, Value>, name: String) -> Result<Mdp, InputErr
             per_action.iter_mut().for_each(|a| *a = None);
         }
         transitions.push(per_action);
-    }
-    // Unlisted next states are terminal.
-    while transitions.len() < states.len() {
-        transitions.push(vec![None; actions.len()]);
     }
     let terminal: Vec<bool> = transitions
         .iter()
@@ -667,12 +669,16 @@ fn parse_policies(v: &Value, mdp: &Mdp) -> Result<Vec<Policy>, InputError> {
         let pp = key_path(base, name);
         let pobj = as_object(pv, &pp)?;
         let mut actions = vec![Action::None; mdp.n_states()];
+        let mut given = vec![false; mdp.n_states()];
         for (label, entry) in pobj {
             let ep = key_path(&pp, label);
             let &s = label_index
                 .get(label.as_str())
                 .ok_or_else(|| InputError::new(&ep, format!("unknown state {label:?}")))?;
             let terminal = mdp.terminal.get(s).copied().unwrap_or(true);
+            if let Some(g) = given.get_mut(s) {
+                *g = true;
+            }
             let not_available = |a: usize, path: &str| {
                 InputError::new(
                     path,
@@ -683,6 +689,7 @@ fn parse_policies(v: &Value, mdp: &Mdp) -> Result<Vec<Policy>, InputError> {
                 )
             };
             let action = match entry {
+                Value::Null => Action::None,
                 Value::String(a) => {
                     let a = action_index(a, &ep)?;
                     if !terminal && !available(s, a) {
@@ -725,7 +732,7 @@ fn parse_policies(v: &Value, mdp: &Mdp) -> Result<Vec<Policy>, InputError> {
                     return Err(InputError::new(
                         ep,
                         format!(
-                        "expected an action name or an object {{action: probability}}, found {}",
+                        "expected an action name, an object {{action: probability}} or null (no action), found {}",
                         json_kind(other)
                     ),
                     ))
@@ -734,6 +741,26 @@ fn parse_policies(v: &Value, mdp: &Mdp) -> Result<Vec<Policy>, InputError> {
             if !terminal {
                 actions[s] = action;
             }
+        }
+        let mut omitted = mdp
+            .states
+            .iter()
+            .zip(&mdp.terminal)
+            .zip(&given)
+            .filter(|&((_, &terminal), &given)| !terminal && !given)
+            .map(|((label, _), _)| label);
+        if let Some(first) = omitted.next() {
+            let more = match omitted.count() {
+                0 => String::new(),
+                1 => " (and 1 more state)".to_string(),
+                n => format!(" (and {n} more states)"),
+            };
+            return Err(InputError::new(
+                pp,
+                format!(
+                    "policy {name:?} has no entry for state {first:?}{more}: every non-terminal state needs one, an action, a distribution, or null where the policy takes no action"
+                ),
+            ));
         }
         out.push(Policy {
             name: name.clone(),

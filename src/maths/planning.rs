@@ -279,7 +279,8 @@ mod tests {
             "transitions": {
                 "s": {"now": [[1.0, "end", 1.0, true]], "later": [[1.0, "m", 0.0, false]]},
                 "m": {"now": [[1.0, "n", 0.0, false]]},
-                "n": {"now": [[1.0, "end", 3.0, true]]}
+                "n": {"now": [[1.0, "end", 3.0, true]]},
+                "end": {}
             }
         }))
         .expect("valid");

@@ -197,17 +197,17 @@ fn build_input_errors() {
     let bad_probs = write(
         d,
         "probs.json",
-        r#"{"actions": ["go"], "transitions": {"0": {"go": [[0.5, "1", 1.0, true]]}}, "policies": {"p": {"0": "go"}}}"#,
+        r#"{"actions": ["go"], "transitions": {"0": {"go": [[0.5, "1", 1.0, true]]}, "1": {}}, "policies": {"p": {"0": "go"}}}"#,
     );
     let bad_policy = write(
         d,
         "policy.json",
-        r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}}, "policies": {"p": {"7": "go"}}}"#,
+        r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}, "1": {}}, "policies": {"p": {"7": "go"}}}"#,
     );
     let no_policies = write(
         d,
         "nopol.json",
-        r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}}}"#,
+        r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}, "1": {}}}"#,
     );
     let not_json = write(d, "bad.json", "{ not json");
     let out = d.join("out.json");
@@ -313,6 +313,54 @@ fn build_input_errors() {
         );
         assert!(!stderr(&o).contains("panicked"), "{args:?}");
     }
+}
+
+/// A next state that no one declared, and a state a policy leaves without
+/// an entry, stop a build with a message naming the file and what is at
+/// fault; `null` says the policy takes no action there, and builds.
+#[test]
+fn undeclared_states_and_omitted_entries_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = d.join("out.json");
+    let out = out.to_str().unwrap();
+    let mdp = |next: &str, b: &str| {
+        format!(
+            r#"{{"actions": ["left", "right"],
+                "transitions": {{"a": {{"left": [[1.0, "a", 0.0, false]], "right": [[1.0, "b", 0.0, false]]}},
+                                 "b": {{"right": [[1.0, {next}, 1.0, true]]}}, "end": {{}}}},
+                "policies": {{"careful": {{"a": "right"{b}}}}}}}"#
+        )
+    };
+    let typo = write(d, "typo.mdp.json", &mdp("\"s7\"", r#", "b": "right""#));
+    let o = fechner(&["build", typo.to_str().unwrap(), "-o", out]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains(typo.to_str().unwrap())
+            && e.contains(r#"transitions.b.right[0]"#)
+            && e.contains(r#"next state "s7" is not a state"#),
+        "{e}"
+    );
+    let omitted = write(d, "omitted.mdp.json", &mdp("\"end\"", ""));
+    let o = fechner(&["build", omitted.to_str().unwrap(), "-o", out]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains(omitted.to_str().unwrap())
+            && e.contains(r#"policy "careful" has no entry for state "b""#),
+        "{e}"
+    );
+    let none = write(d, "none.mdp.json", &mdp("\"end\"", r#", "b": null"#));
+    let o = fechner(&["build", none.to_str().unwrap(), "-o", out]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lib: Value = serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap();
+    assert_eq!(lib["policies"][0]["actions"], json!([1, null, null]));
+    assert!(lib["values"][0][1]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|v| v.as_f64() == Some(0.0)));
 }
 
 /// A file that cannot be written is not an input error: exit status 1.

@@ -480,7 +480,8 @@ fn general_mdp() -> Value {
         "start": "a",
         "transitions": {
             "a": {"stay": [[1.0, "a", 0.1, false]], "go": [[0.7, "b", 0.0, false], [0.3, "a", -0.2, false]]},
-            "b": {"go": [[0.5, "win", 1.0, true], [0.5, "a", 0.0, false]]}
+            "b": {"go": [[0.5, "win", 1.0, true], [0.5, "a", 0.0, false]]},
+            "win": {}
         },
         "policies": {"mixed": {"a": {"stay": 0.2, "go": 0.8}, "b": {"go": 1}}, "go": {"a": "go", "b": "go"}}
     })

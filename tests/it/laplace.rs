@@ -416,7 +416,7 @@ fn learning_converges_on_a_small_mdp() {
 fn learning_from_logged_transitions() {
     use fechner::offline::learn::{learn_from_transitions, LearnOptions};
     let doc = serde_json::json!({"name": "line", "actions": ["go"], "start": "0",
-        "transitions": {"0": {"go": [[1.0, "1", 0.0, false]]}, "1": {"go": [[1.0, "2", 1.0, true]]}},
+        "transitions": {"0": {"go": [[1.0, "1", 0.0, false]]}, "1": {"go": [[1.0, "2", 1.0, true]]}, "2": {}},
         "policies": {"p": {"0": "go", "1": "go"}}});
     let line = "{\"s\":\"0\",\"a\":\"go\",\"r\":0.0,\"s2\":\"1\",\"done\":false}\n{\"s\":\"1\",\"a\":\"go\",\"r\":1.0,\"s2\":2,\"done\":true}\n";
     let log = line.repeat(2000);

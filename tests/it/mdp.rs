@@ -227,7 +227,9 @@ fn general_doc() -> Value {
             "c": {
                 "go": [[0.6, "a", 2.0, false], [0.4, "win", 1.0, true]],
                 "risk": [[1.0, "c", 0.0, true]]
-            }
+            },
+            "win": {},
+            "lose": {}
         },
         "policies": {
             "mixed": {
@@ -235,7 +237,7 @@ fn general_doc() -> Value {
                 "b": {"go": 0.5, "stay": 0.5},
                 "c": {"go": 0.75, "risk": 0.25}
             },
-            "partial": {"a": "go", "b": {"go": 1.0, "stay": 0.0}}
+            "partial": {"a": "go", "b": {"go": 1.0, "stay": 0.0}, "c": null}
         }
     })
 }
@@ -260,8 +262,8 @@ fn general_mdp_with_stochastic_policy_against_oracles() {
         policies[0].actions[2],
         Action::Stochastic(vec![(1, 0.75), (2, 0.25)])
     );
-    // A single action of probability 1 (zeros dropped) is deterministic; an
-    // omitted state has no action.
+    // A single action of probability 1 (zeros dropped) is deterministic; a
+    // null entry takes no action.
     assert_eq!(
         policies[1].actions,
         [
@@ -271,6 +273,18 @@ fn general_mdp_with_stochastic_policy_against_oracles() {
             Action::None,
             Action::None
         ]
+    );
+    // A state the policy omits (no entry, not even null) is an error that
+    // names the policy and the state.
+    let mut omitted = general_doc();
+    omitted["policies"]["partial"]
+        .as_object_mut()
+        .map(|o| o.remove("c"));
+    let e = Mdp::from_json(&omitted).expect_err("omitted state");
+    assert_eq!(e.path, "policies.partial");
+    assert!(
+        e.message.contains("policy \"partial\"") && e.message.contains("state \"c\""),
+        "{e}"
     );
     let gammas = [0.3, 0.9, 0.99, 0.999, 1.0 - 1.0 / 4096.0];
     for p in &policies {
@@ -343,8 +357,8 @@ fn non_terminating_chains_have_closed_form_values() {
 }
 
 #[test]
-fn numeric_next_states_and_unlisted_terminal_states() {
-    let mdp = parse(&json!({
+fn numeric_next_states_and_unlisted_next_states() {
+    let mut doc = json!({
         "actions": ["a", "b"],
         "start": 0,
         "transitions": {
@@ -353,13 +367,23 @@ fn numeric_next_states_and_unlisted_terminal_states() {
             "2": {"a": [[1.0, 2, 0.0, true]], "b": [[1.0, "2", 0.0, true]]},
             "9": {}
         }
-    }));
-    // Listed states in file order, then unlisted next states in order of
-    // first appearance ("7" before "3": action "a" comes first).
+    });
+    // A next state that is not a key of transitions is an error naming it
+    // and its outcome (the first one met: "7", in action "a").
+    let e = Mdp::from_json(&doc).expect_err("unlisted next state");
+    assert_eq!(e.path, "transitions[\"0\"].a[1]");
+    assert!(e.message.contains("\"7\""), "{e}");
+    doc["transitions"]["7"] = json!({});
+    let e = Mdp::from_json(&doc).expect_err("unlisted next state");
+    assert_eq!(e.path, "transitions[\"0\"].b[0]");
+    assert!(e.message.contains("\"3\""), "{e}");
+    doc["transitions"]["3"] = json!({});
+    let mdp = parse(&doc);
+    // States are the keys of transitions, in file order.
     assert_eq!(mdp.states, ["0", "1", "2", "9", "7", "3"]);
     assert_eq!(mdp.start, Some(0));
-    // "2" only loops to itself with reward 0 and done; "9" has no actions;
-    // "7" and "3" are not listed.
+    // "2" only loops to itself with reward 0 and done; "9", "7" and "3"
+    // have no actions.
     assert_eq!(mdp.terminal, [false, false, true, true, true, true]);
     assert!(mdp.transitions[2].iter().all(Option::is_none));
     assert!(mdp.transitions[4].iter().all(Option::is_none));
@@ -410,7 +434,8 @@ fn ties_go_to_the_lowest_action() {
         "transitions": {
             "s": {"p": [[1.0, "t", 1.0, true]], "q": [[1.0, "t", 1.0, true]], "r": [[1.0, "t", 1.0, true]]},
             "u": {"p": [[1.0, "t", 1.0, true]], "q": [[1.0, "t", 1.0 + 1e-12, true]]},
-            "v": {"p": [[1.0, "t", 1.0, true]], "r": [[1.0, "t", 1.0 + 1e-6, true]]}
+            "v": {"p": [[1.0, "t", 1.0, true]], "r": [[1.0, "t", 1.0 + 1e-6, true]]},
+            "t": {}
         }
     }));
     let p = &make_policies(&mdp, &PolicySpec::parse("optimal:0.9").expect("spec")).expect("opt")[0];
@@ -463,6 +488,25 @@ fn explicit_policies_in_a_gridworld() {
         ]
     );
     check_against_oracles(&mdp, p, &[0.5, 0.9, 0.999], 30);
+    // null: no action there; an omitted "row,col" is an error naming it.
+    let mdp = parse(&json!({
+        "gridworld": {"map": ["S.A"], "rewards": {"A": 1}},
+        "policies": {"east": {"0,0": "right", "0,1": null}}
+    }));
+    assert_eq!(
+        mdp.policies[0].actions,
+        [Action::Det(3), Action::None, Action::None]
+    );
+    let e = Mdp::from_json(&json!({
+        "gridworld": {"map": ["S.A"], "rewards": {"A": 1}},
+        "policies": {"east": {"0,0": "right"}}
+    }))
+    .expect_err("omitted state");
+    assert_eq!(e.path, "policies.east");
+    assert!(
+        e.message.contains("\"east\"") && e.message.contains("\"0,1\""),
+        "{e}"
+    );
 }
 
 #[test]
@@ -621,6 +665,12 @@ fn validation_errors_name_the_field() {
             "policies.p[\"0,0\"]",
         ),
         (
+            "grid policy omits a state",
+            grid(),
+            |d| d["policies"] = json!({"p": {"0,0": "right", "0,1": "right", "0,2": null}}),
+            "policies.p",
+        ),
+        (
             "probabilities not summing to 1",
             general(),
             |d| d["transitions"]["a"]["go"][0][0] = json!(0.6),
@@ -707,6 +757,18 @@ fn validation_errors_name_the_field() {
             general(),
             |d| d["transitions"]["a"]["stay"][0][1] = json!(1.5),
             "transitions.a.stay[0][1]",
+        ),
+        (
+            "next state not a state",
+            general(),
+            |d| d["transitions"]["a"]["stay"][0][1] = json!("s7"),
+            "transitions.a.stay[0]",
+        ),
+        (
+            "numeric next state not a state",
+            general(),
+            |d| d["transitions"]["b"]["go"][1][1] = json!(4),
+            "transitions.b.go[1]",
         ),
         (
             "next state null",
@@ -803,6 +865,16 @@ fn validation_errors_name_the_field() {
                 d["policies"]["mixed"]["b"] = json!({"go": 1.5, "stay": -0.5});
             },
             "policies.mixed.b.stay",
+        ),
+        (
+            "policy omits a state",
+            general(),
+            |d| {
+                d["policies"]["mixed"]
+                    .as_object_mut()
+                    .map(|o| o.remove("b"));
+            },
+            "policies.mixed",
         ),
         (
             "policy entry a number",
