@@ -11,7 +11,7 @@ use fechner::maths::policy::PolicySpec;
 use fechner::maths::InputError;
 use fechner::offline::build::{build, BuildOptions, DEFAULT_GAMMAS, DEFAULT_HORIZON};
 use fechner::offline::fidelity::{fidelity, markdown, FidelityOptions};
-use fechner::offline::learn::{learn_from_mdp, learn_from_transitions, LearnOptions};
+use fechner::offline::learn::{learn_from_mdp, learn_from_transitions, LearnError, LearnOptions};
 use fechner::server::REFERENCE_ID;
 use std::error::Error;
 use std::fmt;
@@ -156,11 +156,13 @@ struct LearnArgs {
     /// Timeline range H of the library.
     #[arg(long, default_value_t = DEFAULT_HORIZON)]
     horizon: usize,
-    /// Learn from logged transitions (JSON lines {"s","a","r","s2","done"}) instead.
+    /// Learn from logged transitions instead: JSON lines
+    /// {"s","a","r","s2","done","prob"?}; with "prob" (the behaviour
+    /// policy's probability of "a") on every line, off-policy.
     #[arg(long, requires = "policy")]
     transitions: Option<PathBuf>,
-    /// The policy the logged transitions follow.
-    #[arg(long)]
+    /// The policy whose values the logged transitions are learnt for.
+    #[arg(long, requires = "transitions")]
     policy: Option<String>,
 }
 
@@ -293,6 +295,16 @@ fn in_file(path: &Path) -> impl Fn(InputError) -> Failure + '_ {
     move |e| Failure::input(format!("{}: {e}", path.display()))
 }
 
+/// A learning problem, naming what is at fault: the MDP file, the flag (its
+/// path says which), or the log of transitions.
+fn learn_failure<'a>(mdp: &'a Path, log: Option<&'a Path>) -> impl Fn(LearnError) -> Failure + 'a {
+    move |e| match (e, log) {
+        (LearnError::Mdp(e), _) => in_file(mdp)(e),
+        (LearnError::Log(e), Some(log)) => in_file(log)(e),
+        (LearnError::Option(e) | LearnError::Log(e), _) => Failure::input(e.to_string()),
+    }
+}
+
 /// Checks that `output` names an encoding: `.json` or `.safetensors`.
 fn check_output(output: &Path) -> Result<(), Failure> {
     let json = output
@@ -398,9 +410,9 @@ fn run_learn(args: &LearnArgs) -> Result<(), Failure> {
             let text = std::fs::read_to_string(path)
                 .map_err(|e| Failure::input_from(format!("{}: cannot read", path.display()), e))?;
             learn_from_transitions(&doc, &name, &opts, policy, &text)
-                .map_err(|e| Failure::input(format!("{}: {e}", path.display())))?
+                .map_err(learn_failure(&args.mdp, Some(path)))?
         }
-        _ => learn_from_mdp(&doc, &name, &opts).map_err(in_file(&args.mdp))?,
+        _ => learn_from_mdp(&doc, &name, &opts).map_err(learn_failure(&args.mdp, None))?,
     };
     write_library(&library, &args.output)
 }

@@ -22,6 +22,18 @@ impl Action {
         !matches!(self, Action::None)
     }
 
+    /// π(a): the probability of taking action `a` here (0 where the policy
+    /// takes no action, or another one).
+    pub fn probability(&self, a: usize) -> f64 {
+        match self {
+            Action::None => 0.0,
+            Action::Det(b) => f64::from(u8::from(*b == a)),
+            Action::Stochastic(dist) => {
+                dist.iter().find(|&&(b, _)| b == a).map_or(0.0, |&(_, p)| p)
+            }
+        }
+    }
+
     /// The most probable action (lowest index on a tie), `None` where the
     /// policy takes no action.
     pub fn most_probable(&self) -> Option<usize> {

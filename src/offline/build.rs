@@ -122,7 +122,7 @@ pub fn build(
 }
 
 /// The validated MDP of `doc` and the policies `spec` names (the MDP's
-/// default set where `None`): the start of every build and of learning.
+/// default set where `None`): the start of every build.
 ///
 /// # Errors
 /// An invalid MDP, or a policy set it cannot give.

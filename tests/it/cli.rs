@@ -496,3 +496,138 @@ fn slow_build_reports_progress() {
     assert!(quiet.status.success());
     assert!(stderr(&quiet).is_empty(), "{:?}", stderr(&quiet));
 }
+
+/// `fechner learn --transitions LOG --policy NAME`: each problem names what
+/// is at fault (the flag, the MDP file, the log and its line); a log of
+/// another policy is refused with how many lines are not the policy's,
+/// unless every line gives `prob`, and then its off-policy estimates
+/// converge to the on-policy ones.
+#[test]
+fn learn_from_logs() {
+    use crate::support::logs::{log, small_mdp};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let doc = small_mdp();
+    let mdp = write(d, "small.mdp.json", &doc.to_string());
+    let mut bare = doc.clone();
+    bare.as_object_mut().unwrap().remove("policies");
+    let bare = write(d, "bare.mdp.json", &bare.to_string());
+    let out = d.join("learnt.json");
+    let learn = |mdp: &Path, log: &Path, policy: &str| {
+        fechner(&[
+            "learn",
+            mdp.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--transitions",
+            log.to_str().unwrap(),
+            "--policy",
+            policy,
+        ])
+    };
+    let refused = |o: &Output, needles: &[&str], not: &Path| {
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(o));
+        let e = stderr(o);
+        for needle in needles {
+            assert!(e.contains(needle), "stderr {e:?} lacks {needle:?}");
+        }
+        assert!(!e.contains(not.to_str().unwrap()), "{e}");
+    };
+    let values = |o: &Output| -> Vec<Vec<f64>> {
+        assert!(o.status.success(), "{}", stderr(o));
+        let lib: Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+        lib["values"][0].as_array().unwrap()[..3]
+            .iter()
+            .map(|row| {
+                row.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect()
+            })
+            .collect()
+    };
+
+    // The flag, the MDP file.
+    let own = write(d, "own.jsonl", &log(&doc, "p", 1000, 1, false));
+    refused(
+        &learn(&mdp, &own, "random"),
+        &[r#"--policy: unknown policy "random": expected one of p, uniform"#],
+        &own,
+    );
+    refused(
+        &learn(&bare, &own, "random"),
+        &[bare.to_str().unwrap(), r#"--policy "random""#],
+        &own,
+    );
+    // The log: another policy's transitions, a bad line.
+    let text = log(&doc, "uniform", 1000, 2, false);
+    let count = text
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .filter(|v| {
+            matches!(
+                (v["s"].as_str().unwrap(), v["a"].as_str().unwrap()),
+                ("a", "l") | ("b", "w") | ("c", "r")
+            )
+        })
+        .count();
+    let other = write(d, "uniform.jsonl", &text);
+    let counted = format!(
+        "{}: {count} of 1000 lines are not transitions of policy \"p\": the first, line ",
+        other.display()
+    );
+    refused(&learn(&mdp, &other, "p"), &[&counted], &mdp);
+    let bad = write(
+        d,
+        "bad.jsonl",
+        &format!("{}\n{{\"s\": \"a\"}}\n", text.lines().next().unwrap()),
+    );
+    refused(
+        &learn(&mdp, &bad, "p"),
+        &[&format!("{}: line 2.a: unknown action", bad.display())],
+        &mdp,
+    );
+    // The same transitions with prob: learnt.
+    let weighted = write(
+        d,
+        "uniform-prob.jsonl",
+        &log(&doc, "uniform", 1000, 2, true),
+    );
+    values(&learn(&mdp, &weighted, "p"));
+
+    // Off-policy converges to on-policy (and both to the exact values).
+    let exact = d.join("exact.json");
+    let o = fechner(&[
+        "build",
+        mdp.to_str().unwrap(),
+        "-o",
+        exact.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lib: Value = serde_json::from_slice(&std::fs::read(&exact).unwrap()).unwrap();
+    let exact: Vec<Vec<f64>> = serde_json::from_value(lib["values"][0].clone()).unwrap();
+    let largest = |a: &[Vec<f64>], b: &[Vec<f64>]| {
+        a.iter()
+            .zip(b)
+            .flat_map(|(x, y)| x.iter().zip(y).map(|(u, v)| (u - v).abs()))
+            .fold(0.0, f64::max)
+    };
+    let scale = exact.iter().flatten().fold(0.0, |m: f64, v| m.max(v.abs()));
+    let run = |lines: usize, seed: u64| {
+        let on = write(d, "on.jsonl", &log(&doc, "p", lines, seed, false));
+        let off = write(d, "off.jsonl", &log(&doc, "uniform", lines, seed, true));
+        let on = values(&learn(&mdp, &on, "p"));
+        let off = values(&learn(&mdp, &off, "p"));
+        (largest(&off, &exact) / scale, largest(&off, &on) / scale)
+    };
+    // Measured: 1.8e-2 and 4.5e-2 of the scale at 2 000 lines, 4.9e-3 and
+    // 6.4e-3 at 200 000 (TD(0)'s error falls about as n^−0.35).
+    let (e_few, gap_few) = run(2_000, 3);
+    let (e_many, gap_many) = run(200_000, 4);
+    assert!(
+        e_many < e_few && gap_many < gap_few / 2.0,
+        "{e_many} vs {e_few}, {gap_many} vs {gap_few}"
+    );
+    assert!(e_many < 0.015 && gap_many < 0.02, "{e_many}, {gap_many}");
+}

@@ -414,7 +414,7 @@ fn learning_converges_on_a_small_mdp() {
 /// refused with its number.
 #[test]
 fn learning_from_logged_transitions() {
-    use fechner::offline::learn::{learn_from_transitions, LearnOptions};
+    use fechner::offline::learn::{learn_from_transitions, LearnError, LearnOptions};
     let doc = serde_json::json!({"name": "line", "actions": ["go"], "start": "0",
         "transitions": {"0": {"go": [[1.0, "1", 0.0, false]]}, "1": {"go": [[1.0, "2", 1.0, true]]}, "2": {}},
         "policies": {"p": {"0": "go", "1": "go"}}});
@@ -428,5 +428,128 @@ fn learning_from_logged_transitions() {
     }
     let e = learn_from_transitions(&doc, "line", &LearnOptions::default(), "p", "{\"s\":\"9\"}")
         .unwrap_err();
-    assert!(e.path.starts_with("line 1"), "{e}");
+    assert!(matches!(e, LearnError::Log(_)), "{e:?}");
+    assert!(e.problem().path.starts_with("line 1"), "{e}");
+}
+
+/// A log is learnt for one policy: without `prob` a line the policy would
+/// not take refuses the log (how many, and the first); with `prob` on every
+/// line each update is weighted by π(a|s)/prob; each problem says whose it
+/// is (the log's, with its line; the flag's; the MDP's).
+#[test]
+fn logged_transitions_of_another_policy() {
+    use crate::support::logs::{log, small_mdp};
+    use fechner::offline::learn::{learn_from_transitions, LearnError, LearnOptions};
+    let doc = small_mdp();
+    let opts = LearnOptions::default();
+    let learn = |text: &str| learn_from_transitions(&doc, "small", &opts, "p", text);
+    let log_error = |text: &str| match learn(text) {
+        Err(LearnError::Log(e)) => e,
+        other => panic!("expected a problem of the log, got {other:?}"),
+    };
+
+    // The policy's own transitions, with or without prob: ρ = 1, the same values.
+    let own = log(&doc, "p", 2000, 1, false);
+    let on = learn(&own).unwrap();
+    let weighted = learn(&log(&doc, "p", 2000, 1, true)).unwrap();
+    for s in 0..3 {
+        assert_eq!(on.samples(s, 0).to_vec(), weighted.samples(s, 0).to_vec());
+    }
+
+    // Another policy's transitions without prob: refused, counted.
+    let other = log(&doc, "uniform", 500, 2, false);
+    let lines: Vec<Value> = other
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let not_p = |v: &Value| {
+        matches!(
+            (v["s"].as_str().unwrap(), v["a"].as_str().unwrap()),
+            ("a", "l") | ("b", "w") | ("c", "r")
+        )
+    };
+    let count = lines.iter().filter(|v| not_p(v)).count();
+    let first = lines.iter().position(not_p).unwrap();
+    assert!(count > 0 && count < lines.len());
+    let e = log_error(&other);
+    assert_eq!(e.path, "");
+    let v = &lines[first];
+    let takes = match v["s"].as_str().unwrap() {
+        "a" => "\"r\"",
+        "b" => "\"l\" (0.25) or \"r\" (0.75)",
+        _ => "\"l\"",
+    };
+    let want = format!(
+        "{count} of 500 lines are not transitions of policy \"p\": the first, line {}, takes {} at state {}, where the policy takes {takes};",
+        first + 1,
+        v["a"],
+        v["s"]
+    );
+    assert!(e.message.starts_with(&want), "{e}\nwant {want}");
+    assert!(e.message.contains("\"prob\""), "{e}");
+    // The same transitions with prob: learnt.
+    learn(&log(&doc, "uniform", 500, 2, true)).unwrap();
+
+    // Lines one by one.
+    let line = |extra: &str| {
+        format!("{{\"s\":\"b\",\"a\":\"l\",\"r\":0,\"s2\":\"a\",\"done\":false{extra}}}\n")
+    };
+    let e = log_error(&format!(
+        "{}{}",
+        line(""),
+        line(", \"a\": \"w\"").replace("\"a\":\"l\",", "")
+    ));
+    assert!(e.message.starts_with("1 of 2 lines is not a transition of policy \"p\": the first, line 2, takes \"w\" at state \"b\""), "{e}");
+    let e = log_error("{\"s\":\"end\",\"a\":0,\"r\":0,\"s2\":\"end\",\"done\":true}");
+    assert!(
+        e.message.contains("where the policy takes no action"),
+        "{e}"
+    );
+    let with_prob = line(", \"prob\": 0.25");
+    let e = log_error(&format!("{with_prob}{with_prob}\n\n{}", line("")));
+    assert_eq!(e.path, "line 5"); // blank lines are skipped, and counted
+    assert!(
+        e.message.contains("has no \"prob\", but line 1 has one"),
+        "{e}"
+    );
+    for bad in ["0", "1.5", "-0.1", "\"0.5\"", "null"] {
+        let e = log_error(&line(&format!(", \"prob\": {bad}")));
+        assert_eq!(e.path, "line 1.prob", "{bad}: {e}");
+        assert!(e.message.contains("(0, 1]"), "{e}");
+    }
+    learn(&line(", \"prob\": 1")).unwrap();
+    for bad in ["\"jump\"", "3", "-1", "1.5", "null"] {
+        let e = log_error(&line("").replace("\"a\":\"l\"", &format!("\"a\":{bad}")));
+        assert_eq!(e.path, "line 1.a", "{bad}: {e}");
+        assert!(
+            e.message
+                .contains("expected one of l, r, w or an index 0..2"),
+            "{e}"
+        );
+    }
+    learn(&line("").replace("\"a\":\"l\"", "\"a\":0")).unwrap();
+    let e = log_error(&line(", \"p\": 0.5"));
+    assert_eq!(e.path, "line 1.p");
+    let e = log_error(&format!("{}[1]", line("")));
+    assert_eq!(e.path, "line 2");
+
+    // The flag and the MDP.
+    match learn_from_transitions(&doc, "small", &opts, "random", &own) {
+        Err(LearnError::Option(e)) => {
+            assert_eq!(e.path, "--policy");
+            assert!(e.message.contains("expected one of p, uniform"), "{e}");
+        }
+        other => panic!("{other:?}"),
+    }
+    let mut bare = doc.clone();
+    bare.as_object_mut().unwrap().remove("policies");
+    match learn_from_transitions(&bare, "small", &opts, "p", &own) {
+        Err(LearnError::Mdp(e)) => assert!(e.message.contains("--policy \"p\""), "{e}"),
+        other => panic!("{other:?}"),
+    }
+    bare["transitions"]["a"]["l"][0][1] = serde_json::json!("ned");
+    assert!(matches!(
+        learn_from_transitions(&bare, "small", &opts, "p", &own),
+        Err(LearnError::Mdp(_))
+    ));
 }

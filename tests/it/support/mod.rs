@@ -2,6 +2,7 @@
 //! client with one method per kind of call.
 
 pub mod binary;
+pub mod logs;
 pub mod mutate;
 pub mod raw;
 pub mod schema;
