@@ -197,17 +197,17 @@ fn build_input_errors() {
     let bad_probs = write(
         d,
         "probs.json",
-        r#"{"actions": ["go"], "transitions": {"0": {"go": [[0.5, "1", 1.0, true]]}}, "policies": {"p": {"0": "go"}}}"#,
+        r#"{"actions": ["go"], "transitions": {"0": {"go": [[0.5, "1", 1.0, true]]}, "1": {}}, "policies": {"p": {"0": "go"}}}"#,
     );
     let bad_policy = write(
         d,
         "policy.json",
-        r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}}, "policies": {"p": {"7": "go"}}}"#,
+        r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}, "1": {}}, "policies": {"p": {"7": "go"}}}"#,
     );
     let no_policies = write(
         d,
         "nopol.json",
-        r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}}}"#,
+        r#"{"actions": ["go"], "transitions": {"0": {"go": [[1.0, "1", 1.0, true]]}, "1": {}}}"#,
     );
     let not_json = write(d, "bad.json", "{ not json");
     let out = d.join("out.json");
@@ -313,6 +313,54 @@ fn build_input_errors() {
         );
         assert!(!stderr(&o).contains("panicked"), "{args:?}");
     }
+}
+
+/// A next state that no one declared, and a state a policy leaves without
+/// an entry, stop a build with a message naming the file and what is at
+/// fault; `null` says the policy takes no action there, and builds.
+#[test]
+fn undeclared_states_and_omitted_entries_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = d.join("out.json");
+    let out = out.to_str().unwrap();
+    let mdp = |next: &str, b: &str| {
+        format!(
+            r#"{{"actions": ["left", "right"],
+                "transitions": {{"a": {{"left": [[1.0, "a", 0.0, false]], "right": [[1.0, "b", 0.0, false]]}},
+                                 "b": {{"right": [[1.0, {next}, 1.0, true]]}}, "end": {{}}}},
+                "policies": {{"careful": {{"a": "right"{b}}}}}}}"#
+        )
+    };
+    let typo = write(d, "typo.mdp.json", &mdp("\"s7\"", r#", "b": "right""#));
+    let o = fechner(&["build", typo.to_str().unwrap(), "-o", out]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains(typo.to_str().unwrap())
+            && e.contains(r#"transitions.b.right[0]"#)
+            && e.contains(r#"next state "s7" is not a state"#),
+        "{e}"
+    );
+    let omitted = write(d, "omitted.mdp.json", &mdp("\"end\"", ""));
+    let o = fechner(&["build", omitted.to_str().unwrap(), "-o", out]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains(omitted.to_str().unwrap())
+            && e.contains(r#"policy "careful" has no entry for state "b""#),
+        "{e}"
+    );
+    let none = write(d, "none.mdp.json", &mdp("\"end\"", r#", "b": null"#));
+    let o = fechner(&["build", none.to_str().unwrap(), "-o", out]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lib: Value = serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap();
+    assert_eq!(lib["policies"][0]["actions"], json!([1, null, null]));
+    assert!(lib["values"][0][1]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|v| v.as_f64() == Some(0.0)));
 }
 
 /// A file that cannot be written is not an input error: exit status 1.
@@ -447,4 +495,139 @@ fn slow_build_reports_progress() {
     let quiet = fechner(&["build", mdp.to_str().unwrap(), "-o", out.to_str().unwrap()]);
     assert!(quiet.status.success());
     assert!(stderr(&quiet).is_empty(), "{:?}", stderr(&quiet));
+}
+
+/// `fechner learn --transitions LOG --policy NAME`: each problem names what
+/// is at fault (the flag, the MDP file, the log and its line); a log of
+/// another policy is refused with how many lines are not the policy's,
+/// unless every line gives `prob`, and then its off-policy estimates
+/// converge to the on-policy ones.
+#[test]
+fn learn_from_logs() {
+    use crate::support::logs::{log, small_mdp};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let doc = small_mdp();
+    let mdp = write(d, "small.mdp.json", &doc.to_string());
+    let mut bare = doc.clone();
+    bare.as_object_mut().unwrap().remove("policies");
+    let bare = write(d, "bare.mdp.json", &bare.to_string());
+    let out = d.join("learnt.json");
+    let learn = |mdp: &Path, log: &Path, policy: &str| {
+        fechner(&[
+            "learn",
+            mdp.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--transitions",
+            log.to_str().unwrap(),
+            "--policy",
+            policy,
+        ])
+    };
+    let refused = |o: &Output, needles: &[&str], not: &Path| {
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(o));
+        let e = stderr(o);
+        for needle in needles {
+            assert!(e.contains(needle), "stderr {e:?} lacks {needle:?}");
+        }
+        assert!(!e.contains(not.to_str().unwrap()), "{e}");
+    };
+    let values = |o: &Output| -> Vec<Vec<f64>> {
+        assert!(o.status.success(), "{}", stderr(o));
+        let lib: Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+        lib["values"][0].as_array().unwrap()[..3]
+            .iter()
+            .map(|row| {
+                row.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect()
+            })
+            .collect()
+    };
+
+    // The flag, the MDP file.
+    let own = write(d, "own.jsonl", &log(&doc, "p", 1000, 1, false));
+    refused(
+        &learn(&mdp, &own, "random"),
+        &[r#"--policy: unknown policy "random": expected one of p, uniform"#],
+        &own,
+    );
+    refused(
+        &learn(&bare, &own, "random"),
+        &[bare.to_str().unwrap(), r#"--policy "random""#],
+        &own,
+    );
+    // The log: another policy's transitions, a bad line.
+    let text = log(&doc, "uniform", 1000, 2, false);
+    let count = text
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .filter(|v| {
+            matches!(
+                (v["s"].as_str().unwrap(), v["a"].as_str().unwrap()),
+                ("a", "l") | ("b", "w") | ("c", "r")
+            )
+        })
+        .count();
+    let other = write(d, "uniform.jsonl", &text);
+    let counted = format!(
+        "{}: {count} of 1000 lines are not transitions of policy \"p\": the first, line ",
+        other.display()
+    );
+    refused(&learn(&mdp, &other, "p"), &[&counted], &mdp);
+    let bad = write(
+        d,
+        "bad.jsonl",
+        &format!("{}\n{{\"s\": \"a\"}}\n", text.lines().next().unwrap()),
+    );
+    refused(
+        &learn(&mdp, &bad, "p"),
+        &[&format!("{}: line 2.a: unknown action", bad.display())],
+        &mdp,
+    );
+    // The same transitions with prob: learnt.
+    let weighted = write(
+        d,
+        "uniform-prob.jsonl",
+        &log(&doc, "uniform", 1000, 2, true),
+    );
+    values(&learn(&mdp, &weighted, "p"));
+
+    // Off-policy converges to on-policy (and both to the exact values).
+    let exact = d.join("exact.json");
+    let o = fechner(&[
+        "build",
+        mdp.to_str().unwrap(),
+        "-o",
+        exact.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lib: Value = serde_json::from_slice(&std::fs::read(&exact).unwrap()).unwrap();
+    let exact: Vec<Vec<f64>> = serde_json::from_value(lib["values"][0].clone()).unwrap();
+    let largest = |a: &[Vec<f64>], b: &[Vec<f64>]| {
+        a.iter()
+            .zip(b)
+            .flat_map(|(x, y)| x.iter().zip(y).map(|(u, v)| (u - v).abs()))
+            .fold(0.0, f64::max)
+    };
+    let scale = exact.iter().flatten().fold(0.0, |m: f64, v| m.max(v.abs()));
+    let run = |lines: usize, seed: u64| {
+        let on = write(d, "on.jsonl", &log(&doc, "p", lines, seed, false));
+        let off = write(d, "off.jsonl", &log(&doc, "uniform", lines, seed, true));
+        let on = values(&learn(&mdp, &on, "p"));
+        let off = values(&learn(&mdp, &off, "p"));
+        (largest(&off, &exact) / scale, largest(&off, &on) / scale)
+    };
+    // Measured: 1.8e-2 and 4.5e-2 of the scale at 2 000 lines, 4.9e-3 and
+    // 6.4e-3 at 200 000 (TD(0)'s error falls about as n^−0.35).
+    let (e_few, gap_few) = run(2_000, 3);
+    let (e_many, gap_many) = run(200_000, 4);
+    assert!(
+        e_many < e_few && gap_many < gap_few / 2.0,
+        "{e_many} vs {e_few}, {gap_many} vs {gap_few}"
+    );
+    assert!(e_many < 0.015 && gap_many < 0.02, "{e_many}, {gap_many}");
 }
