@@ -409,9 +409,7 @@ async fn a_timeout_logs_one_line() {
     );
     // A body that never comes: the request times out.
     let mut s = std::net::TcpStream::connect(&server.addr).expect("connect");
-    let head = format!(
-        "POST /v1/libraries/demo/decide HTTP/1.1\r\nhost: x\r\nx-request-id: slow-1\r\ncontent-type: application/json\r\ncontent-length: 50\r\n\r\n{{"
-    );
+    let head = "POST /v1/libraries/demo/decide HTTP/1.1\r\nhost: x\r\nx-request-id: slow-1\r\ncontent-type: application/json\r\ncontent-length: 50\r\n\r\n{";
     s.write_all(head.as_bytes()).expect("write");
     let line = server.wait_for(|v| v["span"]["request_id"] == "slow-1");
     assert_eq!(line["span"]["status"], 503, "{line}");
