@@ -7,12 +7,9 @@ use super::routes::{self, admin, decide, episodes, health, libraries, rollout, w
 use super::state::AppState;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{Method, Uri};
-use axum::middleware;
 use axum::routing::{delete, get, post};
 use axum::Router;
 use std::future::Future;
-use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
-use tower_http::trace::TraceLayer;
 
 async fn not_found(uri: Uri) -> ApiError {
     ApiError::NoRoute(uri.path().to_string())
@@ -46,34 +43,9 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/episodes/{id}/step", post(episodes::step))
         .route("/v1/episodes/{id}", delete(episodes::end))
         .route("/admin/reload", post(admin::reload))
-        .route_layer(middleware::from_fn_with_state(
-            state.clone(),
-            layers::limit_concurrency,
-        ))
-        .route_layer(middleware::from_fn_with_state(
-            state.clone(),
-            layers::refuse_declared_oversize,
-        ))
-        .route_layer(middleware::from_fn(layers::tag_route))
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
-        .layer(DefaultBodyLimit::max(config.body_limit))
-        .layer(middleware::from_fn_with_state(
-            state.clone(),
-            layers::timeout,
-        ))
-        .layer(middleware::from_fn_with_state(state.clone(), layers::track))
-        .layer(
-            TraceLayer::new_for_http()
-                .make_span_with(layers::request_span)
-                .on_request(())
-                .on_response(layers::log_response)
-                // The one line per request is log_response's, 5xx included:
-                // no second line at ERROR for a 503.
-                .on_failure(()),
-        )
-        .layer(PropagateRequestIdLayer::x_request_id())
-        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
+        .layer(layers::Pipeline::new(&state))
         .with_state(state)
 }
 

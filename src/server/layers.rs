@@ -1,15 +1,108 @@
-//! The layers around every handler: request ids, the per-request span and
-//! log line, metrics by route and status, the timeout and the concurrency
-//! limit.
+//! The request pipeline: one layer around every route and the fallback, in
+//! place of a stack of middleware, each of which would box its service and
+//! its future and read the request again.
+//!
+//! For every request, in one future: the request id (`x-request-id`, the
+//! client's or a new one), a declared body above the route's limit (413 at
+//! once, the body then read and discarded up to a bound), the concurrency
+//! limit (503 and `Retry-After` at once when
+//! [`Config::max_concurrent_requests`] are in flight; probes and documents
+//! bypass it), the timeout (503; the handler's future is dropped, which
+//! stops its work: see `cancel`), the default body limit, then on
+//! the way out the id on the response, the counters and histogram by route
+//! and status ([`RouteTable`]) and the request's log line ([`request_log`]).
+//!
+//! [`Config::max_concurrent_requests`]: super::Config::max_concurrent_requests
+//! [`RouteTable`]: super::route_stats::RouteTable
 
 use super::error::{ApiError, ErrorKind};
 use super::metrics::UNMATCHED;
+use super::request_log;
 use super::state::AppState;
-use axum::extract::{MatchedPath, Request, State};
-use axum::middleware::Next;
+use axum::extract::{DefaultBodyLimit, MatchedPath, Request};
+use axum::http::{HeaderName, HeaderValue, Method};
 use axum::response::{IntoResponse, Response};
-use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::convert::Infallible;
+use std::future::Future;
+use std::hash::{BuildHasher, Hasher};
+use std::pin::Pin;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::OnceLock;
+use std::task::{Context, Poll};
+use std::time::Instant;
+use tower::{Layer, Service};
+
+/// The request id header.
+pub static X_REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
+
+/// A new request id: 16 hex digits drawn once per process from its randomly
+/// keyed hasher, then 16 of a counter. Unique within the process and, by the
+/// random half, across restarts and replicas; made without a system call.
+pub fn new_request_id() -> HeaderValue {
+    static PREFIX: OnceLock<[u8; 16]> = OnceLock::new();
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let prefix = PREFIX.get_or_init(|| {
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u64(u64::from(std::process::id()));
+        hex16(h.finish())
+    });
+    let mut id = [0u8; 32];
+    id[..16].copy_from_slice(prefix);
+    id[16..].copy_from_slice(&hex16(NEXT.fetch_add(1, Ordering::Relaxed)));
+    // Hex digits are always a valid header value.
+    HeaderValue::from_bytes(&id).unwrap_or_else(|_| HeaderValue::from_static("0"))
+}
+
+fn hex16(n: u64) -> [u8; 16] {
+    const DIGITS: &[u8; 16] = b"0123456789abcdef";
+    let mut out = [0u8; 16];
+    for (i, d) in out.iter_mut().enumerate() {
+        *d = DIGITS[((n >> (60 - 4 * i)) & 0xf) as usize];
+    }
+    out
+}
+
+/// Requests in flight on the limited routes, against their most.
+#[derive(Debug)]
+pub struct Permits {
+    in_flight: AtomicUsize,
+    max: usize,
+}
+
+impl Permits {
+    /// At most `max` (at least 1) at once.
+    pub fn new(max: usize) -> Permits {
+        Permits {
+            in_flight: AtomicUsize::new(0),
+            max: max.max(1),
+        }
+    }
+
+    /// A permit, or `None` when `max` are out.
+    pub fn try_acquire(&self) -> Option<Permit<'_>> {
+        let before = self.in_flight.fetch_add(1, Ordering::Acquire);
+        if before >= self.max {
+            self.in_flight.fetch_sub(1, Ordering::Release);
+            return None;
+        }
+        Some(Permit(self))
+    }
+
+    /// Permits out now.
+    pub fn in_flight(&self) -> usize {
+        self.in_flight.load(Ordering::Relaxed)
+    }
+}
+
+/// One request in flight; returned on drop.
+#[derive(Debug)]
+pub struct Permit<'a>(&'a Permits);
+
+impl Drop for Permit<'_> {
+    fn drop(&mut self) {
+        self.0.in_flight.fetch_sub(1, Ordering::Release);
+    }
+}
 
 /// Most bytes of a refused body read and thrown away before its connection
 /// is closed (a lingering close, as nginx's): a client that writes its whole
@@ -17,33 +110,18 @@ use std::time::{Duration, Instant};
 /// meeting a reset connection.
 const LINGER_BYTES: usize = 64 << 20;
 /// Longest a refused body is read for.
-const LINGER_TIME: Duration = Duration::from_secs(5);
+const LINGER_TIME: std::time::Duration = std::time::Duration::from_secs(5);
 
-/// Answers 413 at once, before any of the body is read, when the declared
-/// `Content-Length` is above the route's body limit; the body is then read
-/// and discarded, up to a bound, while the answer goes out.
-pub async fn refuse_declared_oversize(
-    State(state): State<AppState>,
-    req: Request,
-    next: Next,
-) -> Response {
-    let limit = state.config().body_limit_for(req.uri().path());
-    let declared = req
-        .headers()
+/// Whether `req` declares a `Content-Length` above `limit`.
+fn declares_more_than(req: &Request, limit: usize) -> bool {
+    req.headers()
         .get(axum::http::header::CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.trim().parse::<u64>().ok());
-    match declared {
-        Some(n) if n > limit as u64 => {
-            let body = req.into_body();
-            tokio::spawn(discard(body));
-            ApiError::PayloadTooLarge(limit).into_response()
-        }
-        _ => next.run(req).await,
-    }
+        .and_then(|v| v.trim().parse::<u64>().ok())
+        .is_some_and(|n| n > limit as u64)
 }
 
-/// Reads and drops a body, up to [`LINGER_BYTES`] or [`LINGER_TIME`].
+/// Reads and drops a refused body, up to [`LINGER_BYTES`] or [`LINGER_TIME`].
 async fn discard(body: axum::body::Body) {
     use http_body_util::BodyExt;
     let mut body = body;
@@ -59,103 +137,169 @@ async fn discard(body: axum::body::Body) {
     .await;
 }
 
-/// Answers 503 when the request takes longer than the configured timeout.
-pub async fn timeout(State(state): State<AppState>, req: Request, next: Next) -> Response {
-    match tokio::time::timeout(state.config().request_timeout, next.run(req)).await {
-        Ok(resp) => resp,
-        Err(_) => ApiError::Timeout.into_response(),
-    }
-}
-
 /// Routes that are never refused for load: probes and documents, which a
 /// loaded service must still answer.
-fn bypasses_limit(path: &str) -> bool {
-    matches!(path, "/healthz" | "/readyz" | "/metrics" | "/openapi.json")
+fn bypasses_limit(route: &str) -> bool {
+    matches!(route, "/healthz" | "/readyz" | "/metrics" | "/openapi.json")
 }
 
-/// Refuses a request at once (503, `Retry-After`) when
-/// [`Config::max_concurrent_requests`] are in flight, rather than queueing
-/// it: a client learns at once that it should back off.
-pub async fn limit_concurrency(
-    State(state): State<AppState>,
-    req: Request,
-    next: Next,
-) -> Response {
-    if bypasses_limit(req.uri().path()) {
-        return next.run(req).await;
-    }
-    match Arc::clone(state.in_flight()).try_acquire_owned() {
-        Ok(permit) => {
-            let resp = next.run(req).await;
-            drop(permit);
-            resp
-        }
-        Err(_) => ApiError::Overloaded.into_response(),
-    }
-}
-
-/// Target of the per-request span and log line: `RUST_LOG=info,fechner::request=warn`
-/// keeps the other logs and drops these.
-pub const REQUEST_LOG_TARGET: &str = "fechner::request";
-
-/// The span of one request: its id (`x-request-id`, set by the outer layer
-/// before this one runs), method and route; status and latency are recorded
-/// when the response is ready.
-pub fn request_span(req: &Request) -> tracing::Span {
-    let route = req
-        .extensions()
-        .get::<MatchedPath>()
-        .map_or(UNMATCHED, MatchedPath::as_str);
-    let request_id = req
-        .headers()
-        .get("x-request-id")
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("");
-    tracing::info_span!(
-        target: REQUEST_LOG_TARGET,
-        "request",
-        request_id,
-        method = %req.method(),
-        route,
-        status = tracing::field::Empty,
-        latency_ms = tracing::field::Empty,
-    )
-}
-
-/// Records status and latency on the request's span, then logs one line
-/// inside it (the span's fields carry the request id, route, status, latency).
-pub fn log_response(resp: &Response, latency: Duration, span: &tracing::Span) {
-    span.record("status", resp.status().as_u16());
-    span.record("latency_ms", latency.as_secs_f64() * 1e3);
-    tracing::info!(target: REQUEST_LOG_TARGET, "answered");
-}
-
-/// The route a response came from, copied out of the request by a route layer.
+/// The layer: [`Router::layer`](axum::Router::layer) it once, after the
+/// routes and fallbacks.
 #[derive(Debug, Clone)]
-pub struct RouteLabel(pub MatchedPath);
-
-/// Route layer: tags the response with its route.
-pub async fn tag_route(req: Request, next: Next) -> Response {
-    let route = req.extensions().get::<MatchedPath>().cloned();
-    let mut resp = next.run(req).await;
-    if let Some(r) = route {
-        resp.extensions_mut().insert(RouteLabel(r));
-    }
-    resp
+pub struct Pipeline {
+    state: AppState,
+    unmatched: usize,
 }
 
-/// Outer layer: times every request and counts it by route and status.
-pub async fn track(State(state): State<AppState>, req: Request, next: Next) -> Response {
-    let start = Instant::now();
-    let resp = next.run(req).await;
-    let seconds = start.elapsed().as_secs_f64();
-    let route = resp
-        .extensions()
-        .get::<RouteLabel>()
-        .map_or(UNMATCHED, |r| r.0.as_str());
+impl Pipeline {
+    /// The pipeline of `state`'s settings and counters.
+    pub fn new(state: &AppState) -> Pipeline {
+        let unmatched = state.metrics().routes().index(UNMATCHED);
+        Pipeline {
+            state: state.clone(),
+            unmatched,
+        }
+    }
+}
+
+impl<S> Layer<S> for Pipeline {
+    type Service = PipelineService<<DefaultBodyLimit as Layer<S>>::Service>;
+
+    fn layer(&self, inner: S) -> Self::Service {
+        let limit = DefaultBodyLimit::max(self.state.config().body_limit);
+        PipelineService {
+            inner: limit.layer(inner),
+            state: self.state.clone(),
+            unmatched: self.unmatched,
+        }
+    }
+}
+
+/// [`Pipeline`] around one route.
+#[derive(Debug, Clone)]
+pub struct PipelineService<S> {
+    inner: S,
+    state: AppState,
+    unmatched: usize,
+}
+
+impl<S> Service<Request> for PipelineService<S>
+where
+    S: Service<Request, Response = Response, Error = Infallible> + Send + 'static,
+    S::Future: Send + 'static,
+{
+    type Response = Response;
+    type Error = Infallible;
+    type Future = Pin<Box<dyn Future<Output = Result<Response, Infallible>> + Send>>;
+
+    fn poll_ready(&mut self, cx: &mut Context<'_>) -> Poll<Result<(), Infallible>> {
+        self.inner.poll_ready(cx)
+    }
+
+    fn call(&mut self, req: Request) -> Self::Future {
+        let start = Instant::now();
+        let (route, limited) = match req.extensions().get::<MatchedPath>() {
+            Some(p) => (
+                self.state.metrics().routes().index(p.as_str()),
+                !bypasses_limit(p.as_str()),
+            ),
+            None => (self.unmatched, false),
+        };
+        let id = req.headers().get(&X_REQUEST_ID).cloned();
+        let method = req.method().clone();
+        let state = self.state.clone();
+        let limit = state.config().body_limit_for(req.uri().path());
+        let inner = if declares_more_than(&req, limit) {
+            tokio::spawn(discard(req.into_body()));
+            None
+        } else {
+            Some(self.inner.call(req))
+        };
+        Box::pin(async move {
+            let permit = limited.then(|| state.permits().try_acquire());
+            let mut resp = match (inner, &permit) {
+                (None, _) => ApiError::PayloadTooLarge(limit).into_response(),
+                (_, Some(None)) => ApiError::Overloaded.into_response(),
+                (Some(inner), _) => {
+                    let deadline =
+                        tokio::time::Instant::from_std(start) + state.config().request_timeout;
+                    match tokio::time::timeout_at(deadline, inner).await {
+                        Ok(Ok(resp)) => resp,
+                        Ok(Err(never)) => match never {},
+                        Err(_) => ApiError::Timeout.into_response(),
+                    }
+                }
+            };
+            drop(permit);
+            let id = match id {
+                Some(id) => id,
+                None => new_request_id(),
+            };
+            if !resp.headers().contains_key(&X_REQUEST_ID) {
+                resp.headers_mut().insert(X_REQUEST_ID.clone(), id.clone());
+            }
+            finish(&state, &resp, start, route, &method, &id);
+            Ok(resp)
+        })
+    }
+}
+
+/// Counts the response and logs its line.
+fn finish(
+    state: &AppState,
+    resp: &Response,
+    start: Instant,
+    route: usize,
+    method: &Method,
+    id: &HeaderValue,
+) {
+    let elapsed = start.elapsed();
+    let status = resp.status().as_u16();
     let error = resp.extensions().get::<ErrorKind>().map(|e| e.0);
-    state
-        .metrics()
-        .record(route, resp.status().as_u16(), seconds, error);
-    resp
+    let metrics = state.metrics();
+    metrics.record(
+        route,
+        status,
+        u64::try_from(elapsed.as_nanos()).unwrap_or(u64::MAX),
+        error,
+    );
+    request_log::answered(
+        id.to_str().unwrap_or(""),
+        method.as_str(),
+        metrics.routes().name(route),
+        status,
+        elapsed,
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Ids are 32 hex digits, one process prefix, a counter after it.
+    #[test]
+    fn request_ids_share_a_prefix_and_differ() {
+        let a = new_request_id();
+        let b = new_request_id();
+        let (a, b) = (a.to_str().unwrap_or(""), b.to_str().unwrap_or(""));
+        assert_eq!(a.len(), 32);
+        assert!(a.bytes().all(|c| c.is_ascii_hexdigit()));
+        assert_eq!(a[..16], b[..16]);
+        assert_ne!(a, b);
+    }
+
+    /// Past the most, a permit is refused until one is returned.
+    #[test]
+    fn permits_refuse_past_the_most() {
+        let p = Permits::new(2);
+        let one = p.try_acquire();
+        let two = p.try_acquire();
+        assert!(one.is_some() && two.is_some());
+        assert!(p.try_acquire().is_none());
+        drop(one);
+        assert_eq!(p.in_flight(), 1);
+        assert!(p.try_acquire().is_some());
+        drop(two);
+        assert_eq!(p.in_flight(), 0);
+    }
 }

@@ -2,44 +2,13 @@
 //! `GET /metrics`.
 
 use super::cache::WeightCache;
+use super::route_stats::{Histogram, RouteTable, LATENCY_BUCKETS};
 use dashmap::DashMap;
 use std::fmt::Write as _;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Mutex;
-
-/// Upper bounds of the latency histogram, in seconds.
-const LATENCY_BUCKETS: [f64; 12] = [
-    0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.5, 1.0,
-];
 
 /// Route label of requests no route matched.
 pub const UNMATCHED: &str = "unmatched";
-
-/// Latency histogram of the requests of one route that got one status.
-#[derive(Debug, Clone, Default)]
-struct Histogram {
-    buckets: [u64; LATENCY_BUCKETS.len()],
-    count: u64,
-    sum_seconds: f64,
-}
-
-impl Histogram {
-    fn observe(&mut self, seconds: f64) {
-        for (n, bound) in self.buckets.iter_mut().zip(LATENCY_BUCKETS) {
-            if seconds <= bound {
-                *n += 1;
-            }
-        }
-        self.count += 1;
-        self.sum_seconds += seconds;
-    }
-}
-
-/// One route's histograms, by status.
-#[derive(Debug, Default)]
-struct RouteStats {
-    by_status: Mutex<Vec<(u16, Histogram)>>,
-}
 
 /// What asked for a reload.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -127,7 +96,7 @@ impl DecisionCounters {
 /// Every counter of the service.
 #[derive(Debug, Default)]
 pub struct Metrics {
-    routes: DashMap<String, RouteStats>,
+    routes: RouteTable,
     errors: DashMap<&'static str, AtomicU64>,
     reloads: ReloadCounters,
 }
@@ -139,24 +108,15 @@ impl Metrics {
         self.reloads.last_failed.store(!ok, Ordering::Relaxed);
     }
 
-    /// Counts one answered request: its route, status and latency, and its
-    /// error kind if it failed.
-    pub fn record(&self, route: &str, status: u16, seconds: f64, error: Option<&'static str>) {
-        if !self.routes.contains_key(route) {
-            self.routes.entry(route.to_string()).or_default();
-        }
-        if let Some(stats) = self.routes.get(route) {
-            if let Ok(mut by) = stats.by_status.lock() {
-                match by.iter_mut().find(|(s, _)| *s == status) {
-                    Some((_, h)) => h.observe(seconds),
-                    None => {
-                        let mut h = Histogram::default();
-                        h.observe(seconds);
-                        by.push((status, h));
-                    }
-                }
-            }
-        }
+    /// Requests and latency by route and status.
+    pub fn routes(&self) -> &RouteTable {
+        &self.routes
+    }
+
+    /// Counts one request of route `route` (an index of [`Metrics::routes`]),
+    /// answered with `status` after `nanos`, and its error kind.
+    pub fn record(&self, route: usize, status: u16, nanos: u64, error: Option<&'static str>) {
+        self.routes.record(route, status, nanos);
         if let Some(kind) = error {
             self.errors
                 .entry(kind)
@@ -188,22 +148,13 @@ pub struct Shown<'a> {
 pub fn render(m: &Metrics, shown: &Shown<'_>) -> String {
     let (cache, live_episodes) = (shown.cache, shown.live_episodes);
     let mut out = String::with_capacity(4096);
-    let mut routes: Vec<_> = m.routes.iter().map(|e| e.key().clone()).collect();
-    routes.sort();
-
     // One snapshot of every (route, status) histogram, sorted, for both families.
-    let mut stats: Vec<(String, u16, Histogram)> = Vec::new();
-    for r in &routes {
-        if let Some(route) = m.routes.get(r) {
-            let by = route
-                .by_status
-                .lock()
-                .map(|v| v.clone())
-                .unwrap_or_default();
-            stats.extend(by.into_iter().map(|(status, h)| (escape(r), status, h)));
-        }
-    }
-    stats.sort_by(|a, b| (&a.0, a.1).cmp(&(&b.0, b.1)));
+    let stats: Vec<(String, u16, Histogram)> = m
+        .routes
+        .snapshot()
+        .into_iter()
+        .map(|(r, status, h)| (escape(&r), status, h))
+        .collect();
 
     let _ = writeln!(
         out,
@@ -214,7 +165,7 @@ pub fn render(m: &Metrics, shown: &Shown<'_>) -> String {
         let _ = writeln!(
             out,
             "fechner_requests_total{{route=\"{route}\",status=\"{status}\"}} {}",
-            h.count
+            h.count()
         );
     }
 
@@ -225,26 +176,27 @@ pub fn render(m: &Metrics, shown: &Shown<'_>) -> String {
     let _ = writeln!(out, "# TYPE fechner_request_duration_seconds histogram");
     for (route, status, h) in &stats {
         let labels = format!("route=\"{route}\",status=\"{status}\"");
+        let mut below = 0;
         for (n, bound) in h.buckets.iter().zip(LATENCY_BUCKETS) {
+            below += n;
             let _ = writeln!(
                 out,
-                "fechner_request_duration_seconds_bucket{{{labels},le=\"{bound}\"}} {n}"
+                "fechner_request_duration_seconds_bucket{{{labels},le=\"{bound}\"}} {below}"
             );
         }
+        let count = h.count();
         let _ = writeln!(
             out,
-            "fechner_request_duration_seconds_bucket{{{labels},le=\"+Inf\"}} {}",
-            h.count
+            "fechner_request_duration_seconds_bucket{{{labels},le=\"+Inf\"}} {count}"
         );
         let _ = writeln!(
             out,
             "fechner_request_duration_seconds_sum{{{labels}}} {}",
-            h.sum_seconds
+            h.sum_nanos as f64 / 1e9
         );
         let _ = writeln!(
             out,
-            "fechner_request_duration_seconds_count{{{labels}}} {}",
-            h.count
+            "fechner_request_duration_seconds_count{{{labels}}} {count}"
         );
     }
 
@@ -321,6 +273,17 @@ pub fn render(m: &Metrics, shown: &Shown<'_>) -> String {
         out,
         "fechner_last_reload_successful {}",
         u8::from(!m.reloads.last_failed.load(Ordering::Relaxed))
+    );
+
+    let _ = writeln!(
+        out,
+        "# HELP fechner_log_lines_dropped_total Log lines dropped: the log's writer could not keep up, or failed."
+    );
+    let _ = writeln!(out, "# TYPE fechner_log_lines_dropped_total counter");
+    let _ = writeln!(
+        out,
+        "fechner_log_lines_dropped_total {}",
+        super::request_log::dropped()
     );
 
     let _ = writeln!(out, "# HELP fechner_errors_total Error responses, by kind.");

@@ -19,8 +19,10 @@
 //! - `batch`: the batch path.
 //! - `cache`: the weight cache. `cancel`: work that stops with its request.
 //!   `episode_table`: live episodes.
-//! - `metrics`: the counters and their text. `layers`: request ids, spans,
-//!   metrics, timeout and concurrency around every handler.
+//! - `metrics`: the counters and their text; `route_stats`: requests and
+//!   latency by route and status, lock-free. `layers`: the one pipeline
+//!   around every handler (request ids, body limits, concurrency, timeout,
+//!   counters, the log line); `request_log`: the buffered per-request line.
 //! - `app`: the router of every route and its layers, and [`run`].
 //! - `error`: the one error type, [`ApiError`]. `extract`: extractors that
 //!   answer in it; `shape`: serde's shape errors in the service's words. `ids`: unguessable ids. `startup`: `fechner serve`.
@@ -38,6 +40,8 @@ mod ids;
 mod layers;
 mod metrics;
 mod registry;
+mod request_log;
+mod route_stats;
 mod routes;
 mod shape;
 mod startup;
@@ -47,8 +51,8 @@ pub use app::{app, run};
 pub use batch::MAX_BATCH_ITEMS;
 pub use config::{Config, LogFormat, ServeArgs, DEFAULT_MAX_CONCURRENT_REQUESTS};
 pub use error::ApiError;
-pub use layers::REQUEST_LOG_TARGET;
 pub use registry::{load_directory, LoadedLibrary, Registry, MDP_SOURCE_SUFFIX, REFERENCE_ID};
+pub use request_log::REQUEST_LOG_TARGET;
 pub use routes::decide::DecideRequest;
 pub use startup::serve_command;
 pub use state::AppState;

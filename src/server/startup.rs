@@ -5,6 +5,7 @@ use super::app::run;
 use super::config::{LogFormat, ServeArgs};
 use super::metrics::ReloadTrigger;
 use super::registry::load_directory;
+use super::request_log;
 use super::state::AppState;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -14,15 +15,25 @@ fn init_tracing(format: LogFormat) {
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
     // Colours only for a terminal: a file or a log collector gets plain text.
     let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    // A log line that cannot be written is dropped. With internal errors
-    // logged, the subscriber reports the failure with `eprintln!`, which
-    // panics when stderr itself is gone (a closed pipe): every request,
-    // logging its line, would then fail.
+    // A log line that cannot be written is dropped (and counted). With
+    // internal errors logged, the subscriber reports the failure with
+    // `eprintln!`, which panics when stderr itself is gone (a closed pipe):
+    // every request, logging its line, would then fail.
+    let layout = match format {
+        LogFormat::Text => request_log::Layout::Text,
+        LogFormat::Json => request_log::Layout::Json,
+    };
+    let sink = request_log::Sink::new(
+        Box::new(std::io::stderr()),
+        layout,
+        request_log::BUFFER_BYTES,
+    );
+    request_log::install(sink.clone());
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_ansi(ansi)
         .log_internal_errors(false)
-        .with_writer(std::io::stderr);
+        .with_writer(sink);
     // An error here means a subscriber is already installed; keep that one.
     let _ = match format {
         LogFormat::Text => builder.try_init(),
@@ -170,6 +181,7 @@ pub fn serve_command(args: ServeArgs) -> ExitCode {
     {
         Ok(rt) => {
             let code = rt.block_on(serve(args));
+            request_log::flush();
             // Blocking work abandoned after the grace period must not hold
             // the exit up.
             rt.shutdown_timeout(Duration::from_millis(100));

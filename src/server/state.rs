@@ -7,6 +7,7 @@ use super::cancel::Cancel;
 use super::config::Config;
 use super::episode_table::Episodes;
 use super::error::ApiError;
+use super::layers::Permits;
 use super::metrics::{Metrics, ReloadTrigger};
 use super::registry::{load_directory_until, LoadedLibrary, Registry};
 use crate::library::{Library, LibraryError};
@@ -23,7 +24,7 @@ struct Shared {
     episodes: Episodes,
     metrics: Metrics,
     reload: tokio::sync::Mutex<()>,
-    in_flight: Arc<tokio::sync::Semaphore>,
+    permits: Permits,
 }
 
 /// The state of the service; cheap to clone.
@@ -41,11 +42,8 @@ impl AppState {
     /// A service with no libraries yet: `/readyz` answers 503 until
     /// [`AppState::install`].
     pub fn loading(config: Config) -> AppState {
-        let permits = config
-            .max_concurrent_requests
-            .clamp(1, tokio::sync::Semaphore::MAX_PERMITS);
         AppState(Arc::new(Shared {
-            in_flight: Arc::new(tokio::sync::Semaphore::new(permits)),
+            permits: Permits::new(config.max_concurrent_requests),
             cache: WeightCache::new(config.weight_cache_entries),
             episodes: Episodes::new(config.max_episodes, config.episode_idle_timeout),
             config,
@@ -109,8 +107,8 @@ impl AppState {
     }
 
     /// Permits for requests in flight, one per request on the limited routes.
-    pub fn in_flight(&self) -> &Arc<tokio::sync::Semaphore> {
-        &self.0.in_flight
+    pub fn permits(&self) -> &Permits {
+        &self.0.permits
     }
 
     /// The counters.

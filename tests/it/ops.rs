@@ -343,7 +343,7 @@ async fn decide_text(client: &reqwest::Client, base: &str, lib: &str, body: &Val
 }
 
 /// `--log-format json` with `RUST_LOG=info` writes one JSON object per line,
-/// and each request logs a line inside a span carrying its request id (the
+/// and each request logs a line whose fields carry its request id (the
 /// client's `x-request-id`), method, route, status and latency.
 #[cfg(unix)]
 #[tokio::test]
@@ -360,17 +360,16 @@ async fn json_logs_carry_the_request_id() {
         .await
         .expect("POST");
     assert_eq!(r.status(), 200);
-    let line = server.wait_for(|v| v["span"]["request_id"] == "trace-me-42");
+    let line = server.wait_for(|v| v["fields"]["request_id"] == "trace-me-42");
     assert!(message_is(&line, "answered"), "{line}");
     assert_eq!(line["target"], "fechner::request");
     assert_eq!(line["level"], "INFO");
-    let span = &line["span"];
-    assert_eq!(span["name"], "request");
-    assert_eq!(span["method"], "POST");
-    assert_eq!(span["route"], "/v1/libraries/{id}/decide");
-    assert_eq!(span["status"], 200);
+    let fields = &line["fields"];
+    assert_eq!(fields["method"], "POST");
+    assert_eq!(fields["route"], "/v1/libraries/{id}/decide");
+    assert_eq!(fields["status"], 200);
     assert!(
-        span["latency_ms"].as_f64().is_some_and(|ms| ms >= 0.0),
+        fields["latency_ms"].as_f64().is_some_and(|ms| ms >= 0.0),
         "{line}"
     );
 
@@ -387,9 +386,9 @@ async fn json_logs_carry_the_request_id() {
         .unwrap_or("")
         .to_string();
     assert!(!id.is_empty());
-    let line = server.wait_for(|v| v["span"]["request_id"] == id.as_str());
-    assert_eq!(line["span"]["route"], "unmatched");
-    assert_eq!(line["span"]["status"], 404);
+    let line = server.wait_for(|v| v["fields"]["request_id"] == id.as_str());
+    assert_eq!(line["fields"]["route"], "unmatched");
+    assert_eq!(line["fields"]["status"], 404);
     assert_eq!(server.stop(), Some(0));
 }
 
@@ -411,8 +410,8 @@ async fn a_timeout_logs_one_line() {
     let mut s = std::net::TcpStream::connect(&server.addr).expect("connect");
     let head = "POST /v1/libraries/demo/decide HTTP/1.1\r\nhost: x\r\nx-request-id: slow-1\r\ncontent-type: application/json\r\ncontent-length: 50\r\n\r\n{";
     s.write_all(head.as_bytes()).expect("write");
-    let line = server.wait_for(|v| v["span"]["request_id"] == "slow-1");
-    assert_eq!(line["span"]["status"], 503, "{line}");
+    let line = server.wait_for(|v| v["fields"]["request_id"] == "slow-1");
+    assert_eq!(line["fields"]["status"], 503, "{line}");
     assert_eq!(line["level"], "INFO", "{line}");
     drop(s);
     let code = server.stop_and_check(|v| {

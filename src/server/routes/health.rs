@@ -3,13 +3,22 @@
 use crate::server::error::ApiError;
 use crate::server::state::AppState;
 use axum::extract::State;
+use axum::http::{header, HeaderValue};
+use axum::response::IntoResponse;
 use axum::Json;
 use serde_json::{json, Value};
 use std::sync::OnceLock;
 
-/// `GET /healthz`: 200 while the process runs.
-pub async fn healthz() -> Json<Value> {
-    Json(json!({"status": "ok"}))
+/// `GET /healthz`: 200 while the process runs. The body is a constant: a
+/// probe costs no allocation and no serialisation.
+pub async fn healthz() -> impl IntoResponse {
+    (
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/json"),
+        )],
+        r#"{"status":"ok"}"#,
+    )
 }
 
 /// `GET /readyz`: 200 once the libraries are loaded, 503 before.
