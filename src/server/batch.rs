@@ -5,18 +5,17 @@
 
 use super::cancel::Cancel;
 use super::decision::{
-    cached_weights, check_id, decide_with, resolve_k, resolve_state, resolve_subset, write_decision,
+    check_id, decide_with, resolve_raw_state, resolve_subset, spec_weights_blocking,
+    write_decision, DecideRequest,
 };
 use super::error::{ApiError, Problem};
 use super::extract::{parse_json, parse_json_at};
 use super::registry::LoadedLibrary;
 use super::state::AppState;
 use crate::decision::{compact_json, nesting_depth, Decision};
-use crate::library::Library;
-use crate::maths::discount::{Discount, Order};
+use crate::maths::discount::Order;
 use serde::Deserialize;
 use serde_json::value::RawValue;
-use serde_json::Value;
 use std::sync::Arc;
 
 /// Most requests in one batch.
@@ -32,24 +31,6 @@ struct BatchRequest<'a> {
     requests: Vec<&'a RawValue>,
 }
 
-/// A batch item: a decide request whose fields stay text until used, so
-/// that an item repeating the previous item's spec (the common case) costs
-/// neither its parse nor a cache lookup.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct BatchItemRequest<'a> {
-    #[serde(borrow)]
-    state: &'a RawValue,
-    #[serde(borrow)]
-    discount: &'a RawValue,
-    #[serde(default, borrow)]
-    k: Option<&'a RawValue>,
-    #[serde(default)]
-    policies: Option<Vec<String>>,
-    #[serde(default, borrow)]
-    id: Option<&'a RawValue>,
-}
-
 /// A batch item's `id`, read on its own when the item is not a valid request.
 #[derive(Deserialize)]
 struct ItemId<'a> {
@@ -61,28 +42,6 @@ struct ItemId<'a> {
 /// three more levels, and must stay readable by a JSON parser with the usual
 /// limit of 128 (the limit a whole batch body had when it was parsed as one).
 const MAX_ITEM_DEPTH: usize = 120;
-
-/// Parses a value that is already known to be valid JSON text.
-fn reparse(raw: &RawValue, path: &str) -> Result<Value, ApiError> {
-    serde_json::from_str(raw.get()).map_err(|e| ApiError::invalid(path, e.to_string()))
-}
-
-/// A batch item's `state`: indices and labels without escapes are read from
-/// the text; anything else (and every error) goes through [`resolve_state`].
-fn resolve_raw_state(lib: &Library, raw: &RawValue) -> Result<usize, ApiError> {
-    let text = raw.get();
-    let quick = match text.as_bytes() {
-        [b'0'..=b'9', ..] => text.parse::<usize>().ok().filter(|&s| s < lib.n_states()),
-        [b'"', label @ .., b'"'] if !label.contains(&b'\\') => std::str::from_utf8(label)
-            .ok()
-            .and_then(|l| lib.state_by_label(l)),
-        _ => None,
-    };
-    match quick {
-        Some(s) => Ok(s),
-        None => resolve_state(lib, &reparse(raw, "state")?),
-    }
-}
 
 /// The `(discount, k)` a batch answered last, as sent, with its order and
 /// weights: batches mostly repeat one spec.
@@ -110,7 +69,7 @@ struct BatchScratch<'a> {
 fn decide_batch_item<'a>(
     state: &AppState,
     loaded: &LoadedLibrary,
-    req: &BatchItemRequest<'a>,
+    req: &DecideRequest<'a>,
     scratch: &mut BatchScratch<'a>,
 ) -> Result<(), ApiError> {
     let lib = loaded.lib();
@@ -119,10 +78,8 @@ fn decide_batch_item<'a>(
     let last = match &mut scratch.last {
         Some(l) if l.discount == discount && l.k == k => l,
         slot => {
-            let parsed = Discount::from_json(&reparse(req.discount, "discount")?, "discount")?;
-            let k_value = req.k.map(|k| reparse(k, "k")).transpose()?;
-            let order = resolve_k(lib, k_value.as_ref())?;
-            let weights = cached_weights(state, loaded, order, parsed, scratch.cancel)?;
+            let (order, weights) =
+                spec_weights_blocking(state, loaded, req.discount, req.k, scratch.cancel)?;
             slot.insert(LastSpec {
                 discount,
                 k,
@@ -190,7 +147,7 @@ fn batch_item<'a>(
             format!("is nested more than {MAX_ITEM_DEPTH} levels deep"),
         );
     }
-    match serde_json::from_str::<BatchItemRequest<'a>>(text) {
+    match serde_json::from_str::<DecideRequest<'a>>(text) {
         Err(e) => {
             let id = serde_json::from_str::<ItemId<'a>>(text)
                 .ok()
@@ -198,7 +155,7 @@ fn batch_item<'a>(
                 .filter(|id| check_id(id).is_ok());
             // The path-aware parse, only on the way to an error: its words.
             let base = format!("requests[{i}]");
-            let problem = match parse_json_at::<BatchItemRequest<'_>>(text.as_bytes(), &base) {
+            let problem = match parse_json_at::<DecideRequest<'_>>(text.as_bytes(), &base) {
                 Err(shaped) => shaped,
                 Ok(_) => ApiError::invalid(base, e.to_string()),
             };

@@ -89,12 +89,43 @@ impl Hash for WeightKey {
     }
 }
 
-/// A bounded map from [`WeightKey`] to weights. When full, about half of the
-/// entries, chosen pseudo-randomly, are dropped: cheap, and fair to no one
-/// spec in particular.
+/// The hasher of the caches: fast, and keyed per process (specs are the
+/// clients' to choose, so their hashes must not be predictable).
+type Hashing = foldhash::quality::RandomState;
+
+/// A request's `(discount, k)` as it sent them, on one library: the text
+/// index of the cache, which answers a repeated spec without parsing it.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct TextKey {
+    /// The loaded library instance.
+    pub library: u64,
+    /// The discount's JSON text, then a NUL, then k's text (empty when not sent).
+    pub text: Box<str>,
+}
+
+impl TextKey {
+    /// The key of `discount` and `k` as sent, on library instance `library`.
+    pub fn new(library: u64, discount: &str, k: Option<&str>) -> TextKey {
+        let k = k.unwrap_or("");
+        let mut text = String::with_capacity(discount.len() + 1 + k.len());
+        text.push_str(discount);
+        text.push('\0');
+        text.push_str(k);
+        TextKey {
+            library,
+            text: text.into_boxed_str(),
+        }
+    }
+}
+
+/// A bounded map from [`WeightKey`] to weights, and from the text of a spec
+/// as sent ([`TextKey`]) to its order and weights. When full, about half of
+/// the entries, chosen pseudo-randomly, are dropped: cheap, and fair to no
+/// one spec in particular.
 #[derive(Debug)]
 pub struct WeightCache {
-    map: DashMap<WeightKey, Arc<[f64]>>,
+    map: DashMap<WeightKey, Arc<[f64]>, Hashing>,
+    texts: DashMap<TextKey, (Order, Arc<[f64]>), Hashing>,
     capacity: usize,
     hits: AtomicU64,
     misses: AtomicU64,
@@ -105,7 +136,8 @@ impl WeightCache {
     /// A cache of at most `capacity` entries (0 disables caching).
     pub fn new(capacity: usize) -> Self {
         WeightCache {
-            map: DashMap::new(),
+            map: DashMap::with_hasher(Hashing::default()),
+            texts: DashMap::with_hasher(Hashing::default()),
             capacity,
             hits: AtomicU64::new(0),
             misses: AtomicU64::new(0),
@@ -138,6 +170,27 @@ impl WeightCache {
         }
     }
 
+    /// The order and weights a spec sent as this text was answered with
+    /// (a hit is counted; a miss is not, as [`WeightCache::get`] follows).
+    pub fn get_text(&self, key: &TextKey) -> Option<(Order, Arc<[f64]>)> {
+        let hit = self.texts.get(key).map(|e| (e.0, Arc::clone(&e.1)))?;
+        self.hits.fetch_add(1, Ordering::Relaxed);
+        Some(hit)
+    }
+
+    /// Keeps the order and weights of a spec sent as this text.
+    pub fn insert_text(&self, key: TextKey, k: Order, weights: Arc<[f64]>) {
+        if self.capacity > 0 {
+            if self.texts.len() >= self.capacity {
+                let mut rng = crate::maths::rng::SplitMix64::new(
+                    self.evictions.fetch_add(1, Ordering::Relaxed),
+                );
+                self.texts.retain(|_, _| rng.next_u64() & 1 == 0);
+            }
+            self.texts.insert(key, (k, weights));
+        }
+    }
+
     fn evict(&self) {
         let mut rng =
             crate::maths::rng::SplitMix64::new(self.evictions.fetch_add(1, Ordering::Relaxed));
@@ -147,6 +200,7 @@ impl WeightCache {
     /// Drops the entries of library instances no longer in `live`.
     pub fn retain_libraries(&self, live: &[u64]) {
         self.map.retain(|k, _| live.contains(&k.library));
+        self.texts.retain(|k, _| live.contains(&k.library));
     }
 
     /// Entries held.

@@ -3,7 +3,7 @@
 //! against a library, take the weights of `(spec, k)` from the cache, decide
 //! over the source's rows, write the decision JSON.
 
-use super::cache::WeightKey;
+use super::cache::{TextKey, WeightKey};
 use super::cancel::Cancel;
 use super::error::ApiError;
 use super::registry::LoadedLibrary;
@@ -14,9 +14,106 @@ use crate::maths::discount::{Discount, Order};
 use axum::body::Body;
 use axum::http::{header, HeaderValue};
 use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
 use serde_json::value::RawValue;
 use serde_json::Value;
 use std::sync::Arc;
+
+/// A decide request (reference §7), its fields kept as the client's text
+/// until used (borrowed from the body): a state is read from its text, and a
+/// spec sent before is answered from the text index of the cache without
+/// being parsed. Batch items are the same.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DecideRequest<'a> {
+    /// A state label (string) or index (number).
+    #[serde(borrow)]
+    pub state: &'a RawValue,
+    /// The discount spec.
+    #[serde(borrow)]
+    pub discount: &'a RawValue,
+    /// The order, or the library's default.
+    #[serde(default, borrow)]
+    pub k: Option<&'a RawValue>,
+    /// A policy subset.
+    #[serde(default)]
+    pub policies: Option<Vec<String>>,
+    /// Echoed in the decision.
+    #[serde(default, borrow)]
+    pub id: Option<&'a RawValue>,
+}
+
+/// Parses a value that is already known to be valid JSON text.
+fn reparse(raw: &RawValue, path: &str) -> Result<Value, ApiError> {
+    serde_json::from_str(raw.get()).map_err(|e| ApiError::invalid(path, e.to_string()))
+}
+
+/// A request's `state` from its text: indices and labels without escapes
+/// are read directly; anything else (and every error) goes through
+/// [`resolve_state`].
+pub fn resolve_raw_state(lib: &Library, raw: &RawValue) -> Result<usize, ApiError> {
+    let text = raw.get();
+    let quick = match text.as_bytes() {
+        [b'0'..=b'9', ..] => text.parse::<usize>().ok().filter(|&s| s < lib.n_states()),
+        [b'"', label @ .., b'"'] if !label.contains(&b'\\') => std::str::from_utf8(label)
+            .ok()
+            .and_then(|l| lib.state_by_label(l)),
+        _ => None,
+    };
+    match quick {
+        Some(s) => Ok(s),
+        None => resolve_state(lib, &reparse(raw, "state")?),
+    }
+}
+
+/// A request's `(discount, k)` as sent, parsed and checked on `lib`: the
+/// order and the spec.
+fn parse_spec(
+    lib: &Library,
+    discount: &RawValue,
+    k: Option<&RawValue>,
+) -> Result<(Order, Discount), ApiError> {
+    let parsed = Discount::from_json(&reparse(discount, "discount")?, "discount")?;
+    let k_value = k.map(|k| reparse(k, "k")).transpose()?;
+    Ok((resolve_k(lib, k_value.as_ref())?, parsed))
+}
+
+/// The order and weights of a request's `(discount, k)` as sent: from the
+/// cache's text index when this text was seen on this library, else parsed,
+/// checked and weighted (see [`weights_for`]).
+pub async fn spec_weights(
+    state: &AppState,
+    loaded: &Arc<LoadedLibrary>,
+    discount: &RawValue,
+    k: Option<&RawValue>,
+) -> Result<(Order, Arc<[f64]>), ApiError> {
+    let key = TextKey::new(loaded.uid(), discount.get(), k.map(RawValue::get));
+    if let Some(hit) = state.cache().get_text(&key) {
+        return Ok(hit);
+    }
+    let (order, parsed) = parse_spec(loaded.lib(), discount, k)?;
+    let weights = weights_for(state, loaded, order, parsed).await?;
+    state.cache().insert_text(key, order, Arc::clone(&weights));
+    Ok((order, weights))
+}
+
+/// [`spec_weights`] for work already off the async threads, stopped by `cancel`.
+pub fn spec_weights_blocking(
+    state: &AppState,
+    loaded: &LoadedLibrary,
+    discount: &RawValue,
+    k: Option<&RawValue>,
+    cancel: &Cancel,
+) -> Result<(Order, Arc<[f64]>), ApiError> {
+    let key = TextKey::new(loaded.uid(), discount.get(), k.map(RawValue::get));
+    if let Some(hit) = state.cache().get_text(&key) {
+        return Ok(hit);
+    }
+    let (order, parsed) = parse_spec(loaded.lib(), discount, k)?;
+    let weights = cached_weights(state, loaded, order, parsed, cancel)?;
+    state.cache().insert_text(key, order, Arc::clone(&weights));
+    Ok((order, weights))
+}
 
 /// A request's `state`, as 422 if unknown.
 pub fn resolve_state(lib: &Library, v: &Value) -> Result<usize, ApiError> {

@@ -447,7 +447,7 @@ fn request_bodies_through_the_router() {
                 _ => serde_json::to_vec(&mutate_value(base, &mut rng, 4)).unwrap_or_default(),
             };
             if let Ok(v) = serde_json::from_slice::<Value>(&body) {
-                let _ = serde_json::from_value::<DecideRequest>(v);
+                let _ = (v, serde_json::from_slice::<DecideRequest>(&body));
             }
             let (status, ct, bytes) = post(&rt, &router, path, body);
             prop_assert!(

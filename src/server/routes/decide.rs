@@ -1,52 +1,35 @@
 //! `POST /v1/libraries/{id}/decide` and `…/decide/batch`.
 
-use crate::maths::discount::Discount;
 use crate::server::batch::run_batch;
 use crate::server::cancel::Cancel;
 use crate::server::decision::{
-    check_id, decide_at, json_response, resolve_k, resolve_state, resolve_subset, write_decision,
+    check_id, decide_counted, json_response, resolve_raw_state, resolve_subset, spec_weights,
+    write_decision, DecideRequest,
 };
 use crate::server::error::ApiError;
-use crate::server::extract::{JsonBody, JsonBytes, PathParam};
+use crate::server::extract::{parse_json, JsonBytes, PathParam};
 use crate::server::state::AppState;
 use axum::extract::State;
 use axum::response::Response;
-use serde::Deserialize;
-use serde_json::value::RawValue;
-use serde_json::Value;
-
-/// A decide request (reference §7).
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DecideRequest {
-    state: Value,
-    discount: Value,
-    #[serde(default)]
-    k: Option<Value>,
-    #[serde(default)]
-    policies: Option<Vec<String>>,
-    #[serde(default)]
-    id: Option<Box<RawValue>>,
-}
 
 /// `POST /v1/libraries/{id}/decide`.
 pub async fn decide(
     State(state): State<AppState>,
     PathParam(id): PathParam<String>,
-    JsonBody(req): JsonBody<DecideRequest>,
+    JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
+    let req: DecideRequest<'_> = parse_json(&bytes)?;
     let loaded = state.library(&id)?;
-    if let Some(id) = &req.id {
+    if let Some(id) = req.id {
         check_id(id)?;
     }
     let lib = loaded.lib();
-    let s = resolve_state(lib, &req.state)?;
-    let discount = Discount::from_json(&req.discount, "discount")?;
-    let k = resolve_k(lib, req.k.as_ref())?;
+    let s = resolve_raw_state(lib, req.state)?;
+    let (k, weights) = spec_weights(&state, &loaded, req.discount, req.k).await?;
     let subset = resolve_subset(lib, req.policies.as_deref())?;
-    let decision = decide_at(&state, &loaded, s, k, discount, subset.as_deref()).await?;
+    let decision = decide_counted(&loaded, s, k, &weights, subset.as_deref());
     let mut body = Vec::with_capacity(128 * (decision.values.len() + 1));
-    write_decision(&loaded, s, &decision, req.id.as_deref(), &mut body);
+    write_decision(&loaded, s, &decision, req.id, &mut body);
     Ok(json_response(body))
 }
 
