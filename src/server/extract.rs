@@ -60,6 +60,10 @@ pub fn parse_json_at<'a, T: Deserialize<'a>>(bytes: &'a [u8], base: &str) -> Res
             format!("must be a JSON object, got {}", crate::maths::json_kind(&v)),
         ));
     }
+    // The plain parse first; the path-aware one only to say what failed.
+    if let Ok(value) = serde_json::from_slice(bytes) {
+        return Ok(value);
+    }
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let path = e.path().to_string();
@@ -102,11 +106,39 @@ impl FromRequest<AppState> for JsonBytes {
             return Err(ApiError::UnsupportedMediaType);
         }
         let limit = state.config().body_limit_for(req.uri().path());
-        Bytes::from_request(req, state)
-            .await
-            .map(JsonBytes)
-            .map_err(|r| body_error(r, limit))
+        read_body(req.into_body(), limit).await.map(JsonBytes)
     }
+}
+
+/// A body read whole, up to `limit` bytes (413 past it). A body that came in
+/// one piece (most do) is that piece, not a copy.
+async fn read_body(body: axum::body::Body, limit: usize) -> Result<Bytes, ApiError> {
+    use http_body_util::BodyExt;
+    let mut body = body;
+    let mut single: Option<Bytes> = None;
+    let mut joined: Vec<u8> = Vec::new();
+    let mut total = 0usize;
+    while let Some(frame) = body.frame().await {
+        let frame = frame
+            .map_err(|e| ApiError::MalformedJson(format!("the body could not be read: {e}")))?;
+        let Ok(data) = frame.into_data() else {
+            continue;
+        };
+        total = total.saturating_add(data.len());
+        if total > limit {
+            return Err(ApiError::PayloadTooLarge(limit));
+        }
+        match single.take() {
+            Some(first) => {
+                joined.reserve(first.len() + data.len());
+                joined.extend_from_slice(&first);
+                joined.extend_from_slice(&data);
+            }
+            None if joined.is_empty() => single = Some(data),
+            None => joined.extend_from_slice(&data),
+        }
+    }
+    Ok(single.unwrap_or_else(|| Bytes::from(joined)))
 }
 
 /// A body read and discarded (413 over the route's limit), for routes that
