@@ -25,7 +25,6 @@ use flat::Nested;
 use serde::ser::{SerializeMap, Serializer};
 use serde::Serialize;
 use serde_json::{json, Map, Value};
-use std::collections::HashMap;
 use std::fmt;
 use std::io::Write;
 use std::path::Path;
@@ -106,20 +105,82 @@ pub struct Library {
     default_k: Order,
     horizon: usize,
     precision: Option<f64>,
-    state_index: HashMap<String, usize>,
+    state_index: StateIndex,
     /// The inversion of a Laplace-only library's grid, and its max_k.
     laplace: Option<Arc<Laplace>>,
 }
 
+/// Where each state label is, without a copy of the labels: a table of
+/// indices into the library's `states`, found by the label's hash.
+#[derive(Debug, Clone)]
+struct StateIndex {
+    table: hashbrown::HashTable<u32>,
+}
+
+/// The index's hasher: fixed, as the labels come from the file.
+fn label_hash(label: &str) -> u64 {
+    use std::hash::BuildHasher;
+    foldhash::fast::FixedState::with_seed(0x5eed).hash_one(label)
+}
+
+impl StateIndex {
+    /// The index of `states`.
+    ///
+    /// # Errors
+    /// A label given twice, or more states than fit in 32 bits.
+    fn new(states: &[String]) -> Result<StateIndex, InputError> {
+        let mut table = hashbrown::HashTable::with_capacity(states.len());
+        for (i, label) in states.iter().enumerate() {
+            let idx =
+                u32::try_from(i).map_err(|_| InputError::new("states", "more than 2^32 states"))?;
+            let hash = label_hash(label);
+            match table.entry(
+                hash,
+                |&j: &u32| states[j as usize] == *label,
+                |&j: &u32| label_hash(&states[j as usize]),
+            ) {
+                hashbrown::hash_table::Entry::Occupied(_) => {
+                    return Err(InputError::new(
+                        format!("states[{i}]"),
+                        format!("duplicate state label {label:?}"),
+                    ))
+                }
+                hashbrown::hash_table::Entry::Vacant(v) => {
+                    v.insert(idx);
+                }
+            }
+        }
+        Ok(StateIndex { table })
+    }
+
+    /// The index of `label` among `states` (the labels it was made from).
+    fn find(&self, states: &[String], label: &str) -> Option<usize> {
+        self.table
+            .find(label_hash(label), |&j| states[j as usize] == label)
+            .map(|&j| j as usize)
+    }
+}
+
+// The index follows from the labels, which the library compares.
+impl PartialEq for StateIndex {
+    fn eq(&self, _: &StateIndex) -> bool {
+        true
+    }
+}
+
 /// What a Laplace-only library answers from.
 #[derive(Debug, Clone, PartialEq)]
-struct Laplace {
+pub(crate) struct Laplace {
     inverter: Inverter,
     max_k: u32,
 }
 
 impl Laplace {
-    fn new(gammas: &[f64], horizon: usize, precision: Option<f64>) -> Result<Laplace, InputError> {
+    pub(crate) fn new(
+        gammas: &[f64],
+        horizon: usize,
+        precision: Option<f64>,
+    ) -> Result<Laplace, InputError> {
         let mut options = DEFAULT_FIT;
         if let Some(p) = precision {
             options.precision = p;
@@ -231,7 +292,7 @@ impl Library {
 
     /// Index of a state label.
     pub fn state_by_label(&self, label: &str) -> Option<usize> {
-        self.state_index.get(label).copied()
+        self.state_index.find(&self.states, label)
     }
 
     /// Index of a policy name.
@@ -386,6 +447,15 @@ impl Library {
     /// whose actions are known in range (the file readers check both as they
     /// read).
     fn from_checked_parts(parts: Parts) -> Result<Library, InputError> {
+        Library::from_checked_parts_with(parts, None)
+    }
+
+    /// [`Library::from_checked_parts`] with a Laplace-only library's
+    /// inversion already worked out (a reader may do it while it reads).
+    fn from_checked_parts_with(
+        parts: Parts,
+        laplace: Option<Result<Laplace, InputError>>,
+    ) -> Result<Library, InputError> {
         let Parts {
             name,
             description,
@@ -404,15 +474,7 @@ impl Library {
         if n == 0 {
             return Err(InputError::new("states", "must list at least one state"));
         }
-        let mut state_index = HashMap::with_capacity(n);
-        for (i, label) in states.iter().enumerate() {
-            if state_index.insert(label.clone(), i).is_some() {
-                return Err(InputError::new(
-                    format!("states[{i}]"),
-                    format!("duplicate state label {label:?}"),
-                ));
-            }
-        }
+        let state_index = StateIndex::new(&states)?;
         if actions.is_empty() {
             return Err(InputError::new("actions", "must list at least one action"));
         }
@@ -494,9 +556,10 @@ impl Library {
             ));
         }
         check_precision(precision)?;
-        let laplace = match timelines {
-            Some(_) => None,
-            None => Some(Arc::new(Laplace::new(&gammas, horizon, precision)?)),
+        let laplace = match (&timelines, laplace) {
+            (Some(_), _) => None,
+            (None, Some(pre)) => Some(Arc::new(pre?)),
+            (None, None) => Some(Arc::new(Laplace::new(&gammas, horizon, precision)?)),
         };
         // A default k above a Laplace-only library's max_k is kept: requests
         // that rely on it are refused with the library's max_k in the detail.

@@ -18,7 +18,7 @@
 //! large tensor in parallel pieces, each checked finite as it arrives.
 
 use super::file::{horizon_of, RawDefaults};
-use super::{distribution, Library, LibraryError, Numbers, Parts, FORMAT};
+use super::{distribution, Laplace, Library, LibraryError, Numbers, Parts, FORMAT};
 use crate::maths::policy::{Action, Policy};
 use crate::maths::InputError;
 use ::safetensors::tensor::{Metadata, TensorInfo};
@@ -102,11 +102,10 @@ impl Data<'_> {
 
     /// The tensor's numbers as `T`, read in parallel pieces when large, each
     /// piece checked by `ok` (finite) as it arrives.
-    fn numbers<T: bytemuck::Pod + Send>(
+    fn numbers<T: bytemuck::Pod + Send + Checked>(
         &self,
         name: &str,
         info: &TensorInfo,
-        ok: fn(&T) -> bool,
     ) -> Result<Vec<T>, String> {
         let (begin, end) = info.data_offsets;
         let size = std::mem::size_of::<T>();
@@ -131,7 +130,7 @@ impl Data<'_> {
                         for x in piece.iter_mut() {
                             bytemuck::bytes_of_mut(x).reverse();
                         }
-                        if piece.iter().all(ok) {
+                        if T::all_ok(piece) {
                             Ok(())
                         } else {
                             Err("numbers must be finite".into())
@@ -153,13 +152,34 @@ impl Data<'_> {
     /// A float tensor of dtype F32 or F64, kept in its dtype.
     fn floats(&self, name: &str, info: &TensorInfo) -> Result<Numbers, String> {
         match info.dtype {
-            Dtype::F32 => self
-                .numbers::<f32>(name, info, |x| x.is_finite())
-                .map(Numbers::F32),
-            _ => self
-                .numbers::<f64>(name, info, |x| x.is_finite())
-                .map(Numbers::F64),
+            Dtype::F32 => self.numbers::<f32>(name, info).map(Numbers::F32),
+            _ => self.numbers::<f64>(name, info).map(Numbers::F64),
         }
+    }
+}
+
+/// What every number of a tensor must be: floats finite, integers anything.
+trait Checked: Sized {
+    /// Whether every one of `xs` is acceptable.
+    fn all_ok(xs: &[Self]) -> bool;
+}
+
+impl Checked for f32 {
+    fn all_ok(xs: &[f32]) -> bool {
+        // `fold` with `&` rather than `all`: no early exit, so it vectorises.
+        xs.iter().fold(true, |ok, x| ok & x.is_finite())
+    }
+}
+
+impl Checked for f64 {
+    fn all_ok(xs: &[f64]) -> bool {
+        xs.iter().fold(true, |ok, x| ok & x.is_finite())
+    }
+}
+
+impl Checked for i32 {
+    fn all_ok(_: &[i32]) -> bool {
+        true
     }
 }
 
@@ -332,17 +352,33 @@ fn from_tensors(metadata: &Metadata, data: &Data<'_>) -> Result<Library, String>
         return Err(format!("unknown tensor {name:?}"));
     }
 
-    let gammas = data.numbers::<f64>("gammas", gammas_t, |x| x.is_finite())?;
-    let values = data.floats("values", values_t)?;
-    let actions = data.numbers::<i32>("actions", actions_t, |_| true)?;
-    let probs = match probs_t {
-        Some(t) => Some(data.numbers::<f32>("action_probs", t, |_| true)?),
-        None => None,
+    let gammas = data.numbers::<f64>("gammas", gammas_t)?;
+    let defaults = meta
+        .defaults
+        .unwrap_or_default()
+        .read()
+        .map_err(|e| e.to_string())?;
+    let horizon =
+        horizon_of(timelines_t.map(|_| h), defaults.horizon).map_err(|e| e.to_string())?;
+    let precision = match (defaults.precision, values_t.dtype) {
+        (None, Dtype::F32) => Some(F32_PRECISION),
+        (p, _) => p,
     };
-    let timelines = match timelines_t {
-        Some(t) => Some(data.floats("timelines", t)?),
-        None => None,
-    };
+    // A Laplace-only library's inversion needs only the grid, H and the
+    // precision: it is worked out on a thread of its own while the arrays
+    // are read.
+    let (laplace, read) = std::thread::scope(|scope| {
+        let laplace = timelines_t
+            .is_none()
+            .then(|| scope.spawn(|| Laplace::new(&gammas, horizon, precision)));
+        let read = read_arrays(data, values_t, actions_t, probs_t, timelines_t);
+        let laplace = laplace.map(|h| {
+            h.join()
+                .unwrap_or_else(|_| Err(InputError::new("gammas", "the inversion failed")))
+        });
+        (laplace, read)
+    });
+    let (values, actions, probs, timelines) = read?;
     let policies = meta
         .policies
         .into_iter()
@@ -350,11 +386,11 @@ fn from_tensors(metadata: &Metadata, data: &Data<'_>) -> Result<Library, String>
         .map(|(i, mp)| {
             let actions = (0..n)
                 .map(|s| {
-                    let path = format!("policies[{i}].actions[{s}]");
                     let row = probs
                         .as_ref()
                         .and_then(|pr| pr.get((i * n + s) * a..(i * n + s + 1) * a));
-                    policy_action(actions[i * n + s], row, a, &path)
+                    policy_action(actions[i * n + s], row, a)
+                        .map_err(|e| e.under(&format!("policies[{i}].actions[{s}]")))
                 })
                 .collect::<Result<Vec<_>, InputError>>()?;
             Ok(Policy {
@@ -364,41 +400,58 @@ fn from_tensors(metadata: &Metadata, data: &Data<'_>) -> Result<Library, String>
         })
         .collect::<Result<Vec<_>, InputError>>()
         .map_err(|e| e.to_string())?;
-    let defaults = meta
-        .defaults
-        .unwrap_or_default()
-        .read()
-        .map_err(|e| e.to_string())?;
-    let horizon =
-        horizon_of(timelines.as_ref().map(|_| h), defaults.horizon).map_err(|e| e.to_string())?;
-    let precision = match (defaults.precision, values.is_f32()) {
-        (None, true) => Some(F32_PRECISION),
-        (p, _) => p,
-    };
-    Library::from_checked_parts(Parts {
-        name: meta.name.unwrap_or_default(),
-        description: meta.description.unwrap_or_default(),
-        states: meta.states,
-        actions: meta.actions,
-        policies,
-        gammas,
-        values,
-        timelines,
-        model: meta.model,
-        default_k: defaults.k,
-        horizon,
-        precision,
-    })
+    Library::from_checked_parts_with(
+        Parts {
+            name: meta.name.unwrap_or_default(),
+            description: meta.description.unwrap_or_default(),
+            states: meta.states,
+            actions: meta.actions,
+            policies,
+            gammas,
+            values,
+            timelines,
+            model: meta.model,
+            default_k: defaults.k,
+            horizon,
+            precision,
+        },
+        laplace,
+    )
     .map_err(|e| e.to_string())
 }
 
+/// The arrays of a library file: values, actions, action probabilities and
+/// timelines (each read in parallel pieces when large).
+type Arrays = (Numbers, Vec<i32>, Option<Vec<f32>>, Option<Numbers>);
+
+fn read_arrays(
+    data: &Data<'_>,
+    values_t: &TensorInfo,
+    actions_t: &TensorInfo,
+    probs_t: Option<&TensorInfo>,
+    timelines_t: Option<&TensorInfo>,
+) -> Result<Arrays, String> {
+    let values = data.floats("values", values_t)?;
+    let actions = data.numbers::<i32>("actions", actions_t)?;
+    let probs = match probs_t {
+        Some(t) => Some(data.numbers::<f32>("action_probs", t)?),
+        None => None,
+    };
+    let timelines = match timelines_t {
+        Some(t) => Some(data.floats("timelines", t)?),
+        None => None,
+    };
+    Ok((values, actions, probs, timelines))
+}
+
 /// A policy's action at one state from its `actions` entry and, if the file
-/// has `action_probs`, its row there.
+/// has `action_probs`, its row there. Errors have paths relative to the
+/// entry (`["2"]`, or empty for the entry itself): the caller adds the
+/// entry's own, so that none is made for the millions of entries that are fine.
 fn policy_action(
     index: i32,
     probs: Option<&[f32]>,
     n_actions: usize,
-    path: &str,
 ) -> Result<Action, InputError> {
     if let Some(row) = probs {
         if row.iter().filter(|&&x| x != 0.0).count() > 1 {
@@ -409,7 +462,7 @@ fn policy_action(
                     && (0.0..=1.0 + crate::maths::mdp::PROBABILITY_SUM_TOLERANCE).contains(&x))
                 {
                     return Err(InputError::new(
-                        format!("{path}[\"{j}\"]"),
+                        format!("[\"{j}\"]"),
                         "probability must be a number in [0, 1]",
                     ));
                 }
@@ -417,14 +470,14 @@ fn policy_action(
                     dist.push((j, x));
                 }
             }
-            return distribution(dist, path);
+            return distribution(dist, "");
         }
     }
     match usize::try_from(index) {
         Err(_) => Ok(Action::None),
         Ok(i) if i < n_actions => Ok(Action::Det(i)),
         Ok(i) => Err(InputError::new(
-            path,
+            "",
             format!("action index {i} is out of range 0..{n_actions}"),
         )),
     }

@@ -66,6 +66,21 @@ impl InputError {
     }
 }
 
+impl InputError {
+    /// The same error with `prefix` put before its path (`prefix.path`, or
+    /// `prefix[0]` for a path that starts with an index).
+    pub fn under(self, prefix: &str) -> InputError {
+        let path = if self.path.is_empty() {
+            prefix.to_string()
+        } else if self.path.starts_with('[') {
+            format!("{prefix}{}", self.path)
+        } else {
+            format!("{prefix}.{}", self.path)
+        };
+        InputError { path, ..self }
+    }
+}
+
 impl std::fmt::Display for InputError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         if self.path.is_empty() {

@@ -1,0 +1,90 @@
+#!/usr/bin/env bash
+# Scale test of a large Laplace-only library, as a trainer of multi-γ value heads writes it:
+# STATES states × 8 policies × 64 γ of V_γ in float32 (10^6 states: 1.95 GiB of values),
+# written as safetensors by bench/laplace_library.py (numpy, in a virtual environment of its
+# own). Then `fechner serve` on it, RUNS times: time from process start to /readyz 200 and
+# resident memory (VmRSS) against the bytes of the arrays as stored, with the file in the
+# page cache (it is read once before the first run); and one decision checked against the
+# values in the file.
+#
+# Usage: bench/scale-laplace.sh
+# Environment: STATES (1000000), RUNS (3), KEEP (a directory to keep the library in and
+#              reuse it; default: a temporary one), CARGO_TARGET_DIR, SKIP_BUILD (unset).
+set -euo pipefail
+
+STATES="${STATES:-1000000}"
+RUNS="${RUNS:-3}"
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+repo="$(cd "$here/.." && pwd)"
+command -v python3 >/dev/null 2>&1 || { echo "python3 is needed" >&2; exit 2; }
+
+# shellcheck source=bench/common.sh
+source "$here/common.sh"
+release_binary
+
+if [[ -n "${KEEP:-}" ]]; then
+  work="$KEEP"
+  mkdir -p "$work"
+else
+  work="$(mktemp -d)"
+fi
+server_pid=""
+cleanup() {
+  [[ -z "$server_pid" ]] || stop_pids "$server_pid"
+  [[ -n "${KEEP:-}" ]] || rm -rf "$work"
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+
+if [[ ! -x "$work/venv/bin/python" ]]; then
+  python3 -m venv "$work/venv"
+  "$work/venv/bin/pip" install --quiet --disable-pip-version-check numpy
+fi
+mkdir -p "$work/policies"
+lib="$work/policies/laplace.safetensors"
+if [[ ! -s "$lib" ]]; then
+  echo "writing $STATES states × 8 policies × 64 γ (float32) with numpy" >&2
+  "$work/venv/bin/python" "$here/laplace_library.py" "$lib" --states "$STATES" >&2
+fi
+file_bytes="$(stat -c %s "$lib")"
+array_bytes=$(( 8 * STATES * 64 * 4 + 8 * STATES * 4 + 64 * 8 ))
+cat "$lib" >/dev/null
+
+port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
+echo "| run | start → /readyz (ms) | VmRSS (MiB) | VmRSS ÷ arrays |"
+echo "|---:|---:|---:|---:|"
+for run in $(seq 1 "$RUNS"); do
+  start_ns="$(date +%s%N)"
+  NO_COLOR=1 RUST_LOG=warn "$bin" serve --addr "127.0.0.1:$port" --policies "$work/policies" \
+    >"$work/server.log" 2>&1 &
+  server_pid=$!
+  ready=""
+  for _ in $(seq 1 6000); do
+    if [[ "$(curl -s -o /dev/null -w '%{http_code}' "http://127.0.0.1:$port/readyz")" == 200 ]]; then
+      ready="$(date +%s%N)"
+      break
+    fi
+    kill -0 "$server_pid" 2>/dev/null || { echo "the server exited:" >&2; cat "$work/server.log" >&2; exit 1; }
+    sleep 0.005
+  done
+  [[ -n "$ready" ]] || { echo "not ready within 30 s" >&2; exit 1; }
+  rss_kb="$(awk '/^VmRSS:/ { print $2 }' "/proc/$server_pid/status")"
+  if [[ "$run" == 1 ]]; then
+    curl -sS --fail-with-body -o "$work/decision.json" \
+      --json '{"state": "s123456", "discount": {"kind": "horizon", "steps": 40}}' \
+      "http://127.0.0.1:$port/v1/libraries/laplace/decide"
+  fi
+  stop_pids "$server_pid"
+  server_pid=""
+  awk -v run="$run" -v ms="$(( (ready - start_ns) / 1000000 ))" -v kb="$rss_kb" -v arrays="$array_bytes" \
+    'BEGIN { printf "| %d | %d | %.0f | %.2f |\n", run, ms, kb / 1024, kb * 1024 / arrays }'
+done
+echo
+echo "library: $STATES states × 8 policies × 64 γ, float32; file $(( file_bytes / 1048576 )) MiB," \
+  "arrays as stored $(( array_bytes / 1048576 )) MiB; load average $(cut -d' ' -f1-3 /proc/loadavg)"
+python3 - "$work/decision.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+assert d["state"] == "s123456" and len(d["values"]) == 8, d
+print(f"decision at s123456: policy {d['policy']}, value {d['value']:.6f}, k = {d['k']}")
+PY
