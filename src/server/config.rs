@@ -47,6 +47,9 @@ pub struct Config {
     /// Most requests answered at once on the `/v1` and `/admin` routes; past
     /// it a request is refused at once with 503 and `Retry-After`. At least 1.
     pub max_concurrent_requests: usize,
+    /// Origins a browser page may call the API from (CORS); empty: none
+    /// (no CORS headers, OPTIONS is 405). `*` allows any origin.
+    pub cors_origins: Vec<String>,
 }
 
 impl Default for Config {
@@ -61,6 +64,7 @@ impl Default for Config {
             body_limit: DEFAULT_BODY_LIMIT,
             batch_body_limit: DEFAULT_BATCH_BODY_LIMIT,
             max_concurrent_requests: DEFAULT_MAX_CONCURRENT_REQUESTS,
+            cors_origins: Vec::new(),
         }
     }
 }
@@ -126,6 +130,9 @@ pub struct ServeArgs {
         value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..)
     )]
     pub max_concurrent_requests: usize,
+    /// Let browser pages from this origin call the API (CORS; e.g. http://localhost:8888 for a notebook); comma-separated for several, * for any. Off by default.
+    #[arg(long, env = "FECHNER_CORS_ORIGIN", value_delimiter = ',')]
+    pub cors_origin: Vec<String>,
     /// Seconds requests in flight may take to finish after SIGTERM or Ctrl-C; then the process exits anyway.
     #[arg(long, env = "FECHNER_SHUTDOWN_GRACE", default_value_t = DEFAULT_SHUTDOWN_GRACE_SECS)]
     pub shutdown_grace: u64,
@@ -144,6 +151,12 @@ impl ServeArgs {
             body_limit: self.body_limit,
             batch_body_limit: self.batch_body_limit,
             max_concurrent_requests: self.max_concurrent_requests,
+            cors_origins: self
+                .cors_origin
+                .iter()
+                .map(|o| o.trim().trim_end_matches('/').to_string())
+                .filter(|o| !o.is_empty())
+                .collect(),
         }
     }
 

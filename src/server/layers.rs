@@ -137,6 +137,47 @@ async fn discard(body: axum::body::Body) {
     .await;
 }
 
+/// The `Access-Control-Allow-Origin` a request from `origin` gets, if the
+/// service lets pages from there call it.
+fn allowed_origin(origins: &[String], origin: Option<&HeaderValue>) -> Option<HeaderValue> {
+    if origins.is_empty() {
+        return None;
+    }
+    let origin = origin?.to_str().ok()?;
+    if origins.iter().any(|o| o == "*") {
+        return Some(HeaderValue::from_static("*"));
+    }
+    origins
+        .iter()
+        .any(|o| o.eq_ignore_ascii_case(origin))
+        .then(|| HeaderValue::from_str(origin).ok())
+        .flatten()
+}
+
+/// The answer to a CORS preflight (`OPTIONS` with
+/// `Access-Control-Request-Method`) from an allowed origin: 204 with what
+/// the API takes.
+fn preflight(allow: HeaderValue) -> Response {
+    use axum::http::header;
+    let mut resp = axum::http::StatusCode::NO_CONTENT.into_response();
+    let h = resp.headers_mut();
+    h.insert(header::ACCESS_CONTROL_ALLOW_ORIGIN, allow);
+    h.insert(
+        header::ACCESS_CONTROL_ALLOW_METHODS,
+        HeaderValue::from_static("GET, POST, DELETE, OPTIONS"),
+    );
+    h.insert(
+        header::ACCESS_CONTROL_ALLOW_HEADERS,
+        HeaderValue::from_static("content-type, authorization, x-request-id"),
+    );
+    h.insert(
+        header::ACCESS_CONTROL_MAX_AGE,
+        HeaderValue::from_static("600"),
+    );
+    h.insert(header::VARY, HeaderValue::from_static("origin"));
+    resp
+}
+
 /// Routes that are never refused for load: probes and documents, which a
 /// loaded service must still answer.
 fn bypasses_limit(route: &str) -> bool {
@@ -209,7 +250,18 @@ where
         let method = req.method().clone();
         let state = self.state.clone();
         let limit = state.config().body_limit_for(req.uri().path());
-        let inner = if declares_more_than(&req, limit) {
+        let cors = allowed_origin(
+            &state.config().cors_origins,
+            req.headers().get(axum::http::header::ORIGIN),
+        );
+        let is_preflight = cors.is_some()
+            && method == Method::OPTIONS
+            && req
+                .headers()
+                .contains_key(axum::http::header::ACCESS_CONTROL_REQUEST_METHOD);
+        let inner = if is_preflight {
+            None
+        } else if declares_more_than(&req, limit) {
             tokio::spawn(discard(req.into_body()));
             None
         } else {
@@ -218,6 +270,10 @@ where
         Box::pin(async move {
             let permit = limited.then(|| state.permits().try_acquire());
             let mut resp = match (inner, &permit) {
+                (None, _) if is_preflight => match cors.clone() {
+                    Some(allow) => preflight(allow),
+                    None => ApiError::MethodNotAllowed("OPTIONS".into()).into_response(),
+                },
                 (None, _) => ApiError::PayloadTooLarge(limit).into_response(),
                 (_, Some(None)) => ApiError::Overloaded.into_response(),
                 (Some(inner), _) => {
@@ -237,6 +293,15 @@ where
             };
             if !resp.headers().contains_key(&X_REQUEST_ID) {
                 resp.headers_mut().insert(X_REQUEST_ID.clone(), id.clone());
+            }
+            if let Some(allow) = cors {
+                let h = resp.headers_mut();
+                h.insert(axum::http::header::ACCESS_CONTROL_ALLOW_ORIGIN, allow);
+                h.insert(
+                    axum::http::header::ACCESS_CONTROL_EXPOSE_HEADERS,
+                    HeaderValue::from_static("x-request-id, retry-after"),
+                );
+                h.append(axum::http::header::VARY, HeaderValue::from_static("origin"));
             }
             finish(&state, &resp, start, route, &method, &id);
             Ok(resp)

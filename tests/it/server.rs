@@ -1256,3 +1256,71 @@ async fn ids_are_echoed_as_sent() {
     assert_eq!(results[1]["error"]["status"], 422);
     assert!(results[1].get("id").is_none());
 }
+
+/// `--cors-origin` lets a page on that origin call the API: a preflight
+/// `OPTIONS` is answered 204 with the methods and headers the API takes, and
+/// answers carry `Access-Control-Allow-Origin`; other origins get none, and
+/// without the setting OPTIONS stays 405 and no answer carries it.
+#[tokio::test]
+async fn cors_is_opt_in() {
+    let page = "http://localhost:8888";
+    let app = spawn_app_with(|c| c.cors_origins = vec![page.to_string()]).await;
+    let pre = app
+        .client
+        .request(
+            reqwest::Method::OPTIONS,
+            format!("{}/v1/libraries/demo/decide", app.base),
+        )
+        .header("origin", page)
+        .header("access-control-request-method", "POST")
+        .header("access-control-request-headers", "content-type")
+        .send()
+        .await
+        .expect("OPTIONS");
+    assert_eq!(pre.status(), 204);
+    let h = |r: &reqwest::Response, name: &str| {
+        r.headers()
+            .get(name)
+            .and_then(|v| v.to_str().ok())
+            .map(str::to_string)
+    };
+    assert_eq!(
+        h(&pre, "access-control-allow-origin").as_deref(),
+        Some(page)
+    );
+    assert!(h(&pre, "access-control-allow-methods").is_some_and(|m| m.contains("POST")));
+    assert!(h(&pre, "access-control-allow-headers").is_some_and(|m| m.contains("content-type")));
+    let r = app
+        .client
+        .post(format!("{}/v1/libraries/demo/decide", app.base))
+        .header("origin", page)
+        .json(&json!({"state": "0,0", "discount": {"kind": "horizon", "steps": 4}}))
+        .send()
+        .await
+        .expect("POST");
+    assert_eq!(r.status(), 200);
+    assert_eq!(h(&r, "access-control-allow-origin").as_deref(), Some(page));
+    let other = app
+        .client
+        .get(format!("{}/v1/libraries", app.base))
+        .header("origin", "http://evil.example")
+        .send()
+        .await
+        .expect("GET");
+    assert!(h(&other, "access-control-allow-origin").is_none());
+
+    let plain = spawn_app().await;
+    let pre = plain
+        .client
+        .request(
+            reqwest::Method::OPTIONS,
+            format!("{}/v1/libraries/demo/decide", plain.base),
+        )
+        .header("origin", page)
+        .header("access-control-request-method", "POST")
+        .send()
+        .await
+        .expect("OPTIONS");
+    assert_eq!(pre.status(), 405);
+    assert!(h(&pre, "access-control-allow-origin").is_none());
+}
