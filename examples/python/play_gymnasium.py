@@ -133,6 +133,13 @@ def main(argv=None) -> int:
     k = a.k if a.k == "exact" else int(a.k)
 
     client = fechner.Client(a.url)
+    try:
+        client.library(a.library)
+    except fechner.NotFound:
+        known = ", ".join(lib.id for lib in client.libraries())
+        print(f"play_gymnasium: no library {a.library!r} at {a.url} (it has: {known}); "
+              "build one from the exported MDP and give its id with --library", file=sys.stderr)
+        return 2
     _doc, states, actions, rows, terminal = load_mdp(a.mdp)
     index = {s: i for i, s in enumerate(states)}
     kwargs = TOY_TEXT[a.env][1]
@@ -200,4 +207,9 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except fechner.FechnerError as e:
+        # The service refused a request or could not be reached: say what it said.
+        print(f"play_gymnasium: {e}", file=sys.stderr)
+        sys.exit(2)

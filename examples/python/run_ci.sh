@@ -71,4 +71,16 @@ echo "listening on $addr"
 echo "== play FrozenLake: $episodes episodes, horizon $horizon"
 (cd "$here" && "$py" play_gymnasium.py --url "http://$addr" --mdp "$work/mdp/frozenlake.mdp.json" \
   --library frozenlake --env frozenlake --horizon "$horizon" --episodes "$episodes" --check)
+echo "== a wrong --library is a message, not a traceback"
+set +e
+(cd "$here" && "$py" play_gymnasium.py --url "http://$addr" --mdp "$work/mdp/frozenlake.mdp.json" \
+  --library nope --env frozenlake --episodes 1) >"$work/wrong.out" 2>&1
+code=$?
+set -e
+if [ "$code" != 2 ] || grep -q Traceback "$work/wrong.out" || ! grep -q "no library 'nope'" "$work/wrong.out"; then
+  cat "$work/wrong.out" >&2
+  echo "run_ci: a wrong --library should exit 2 with a message (exit $code)" >&2
+  exit 1
+fi
+cat "$work/wrong.out"
 echo "run_ci: python example passed"
