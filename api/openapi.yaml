@@ -648,8 +648,11 @@ paths:
       description: |
         Re-reads the policies directory (SIGHUP does the same). Needs
         `Authorization: Bearer $FECHNER_ADMIN_TOKEN`; when that variable is unset the route
-        is disabled and answers 404. Open episodes keep the library they started on. A
-        directory that fails to load leaves the libraries being served as they were (422).
+        is disabled and answers 404 (kind `admin-disabled`, whose detail says to set
+        `FECHNER_ADMIN_TOKEN` or `--admin-token`). Open episodes keep the library they started
+        on. A directory that fails to load leaves the libraries being served as they were
+        (422). A reload whose request times out or goes away stops between files and installs
+        nothing.
       security:
         - bearerAuth: []
       responses:
@@ -789,7 +792,9 @@ components:
         The libraries are not loaded yet, the request timed out, the episode table is full, or
         more requests are in flight than the service is configured for
         (`--max-concurrent-requests`, default 1024; such a request is refused at once, not
-        queued); retry after `Retry-After` seconds.
+        queued); retry after `Retry-After` seconds. A timeout carries no `Retry-After`: the
+        same request would time out again (its detail says to split the batch or raise the
+        limit), and its work was stopped.
       headers:
         x-request-id:
           $ref: '#/components/headers/RequestId'
