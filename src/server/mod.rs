@@ -22,7 +22,8 @@
 //! - `metrics`: the counters and their text; `route_stats`: requests and
 //!   latency by route and status, lock-free. `layers`: the one pipeline
 //!   around every handler (request ids, body limits, concurrency, timeout,
-//!   counters, the log line); `request_log`: the buffered per-request line.
+//!   counters, the log line); `request_log`: the buffered per-request line;
+//!   `permits`: the concurrency limit.
 //! - `app`: the router of every route and its layers, and [`run`].
 //! - `error`: the one error type, [`ApiError`]. `extract`: extractors that
 //!   answer in it; `shape`: serde's shape errors in the service's words. `ids`: unguessable ids. `startup`: `fechner serve`.
@@ -39,6 +40,7 @@ mod extract;
 mod ids;
 mod layers;
 mod metrics;
+mod permits;
 mod registry;
 mod request_log;
 mod route_stats;
