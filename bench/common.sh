@@ -32,3 +32,29 @@ stop_pids() {
     wait "$pid" 2>/dev/null || true
   done
 }
+
+# anchor_binary: builds bench/anchor (the minimal axum service) in release unless SKIP_BUILD is
+# set, and sets `anchor_bin` to its path (under CARGO_TARGET_DIR/anchor).
+anchor_binary() {
+  local target_dir="${CARGO_TARGET_DIR:-$repo/target}"
+  [[ "$target_dir" = /* ]] || target_dir="$repo/$target_dir"
+  if [[ -z "${SKIP_BUILD:-}" ]]; then
+    echo "building the anchor (bench/anchor)" >&2
+    (cd "$repo/bench/anchor" && cargo build --release --locked --quiet --target-dir "$target_dir/anchor")
+  fi
+  anchor_bin="$target_dir/anchor/release/axum-min"
+}
+
+# work_dir: sets `work` to KEEP (made if missing, kept) or a new temporary directory, and
+# installs a cleanup that stops `server_pid` (if set) and removes a temporary `work`.
+work_dir() {
+  if [[ -n "${KEEP:-}" ]]; then
+    work="$KEEP"
+    mkdir -p "$work"
+  else
+    work="$(mktemp -d)"
+  fi
+  server_pid=""
+  trap '[[ -z "$server_pid" ]] || stop_pids "$server_pid"; [[ -n "${KEEP:-}" ]] || rm -rf "$work"' EXIT
+  trap 'exit 130' INT TERM
+}

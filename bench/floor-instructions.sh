@@ -24,12 +24,7 @@ done
 # shellcheck source=bench/common.sh
 source "$here/common.sh"
 release_binary
-target_dir="${CARGO_TARGET_DIR:-$repo/target}"
-[[ "$target_dir" = /* ]] || target_dir="$repo/$target_dir"
-if [[ -z "${SKIP_BUILD:-}" ]]; then
-  (cd "$here/anchor" && cargo build --release --locked --quiet --target-dir "$target_dir/anchor")
-fi
-anchor_bin="$target_dir/anchor/release/axum-min"
+anchor_binary
 
 work="$(mktemp -d)"
 pid=""

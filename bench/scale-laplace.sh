@@ -22,19 +22,7 @@ command -v python3 >/dev/null 2>&1 || { echo "python3 is needed" >&2; exit 2; }
 source "$here/common.sh"
 release_binary
 
-if [[ -n "${KEEP:-}" ]]; then
-  work="$KEEP"
-  mkdir -p "$work"
-else
-  work="$(mktemp -d)"
-fi
-server_pid=""
-cleanup() {
-  [[ -z "$server_pid" ]] || stop_pids "$server_pid"
-  [[ -n "${KEEP:-}" ]] || rm -rf "$work"
-}
-trap cleanup EXIT
-trap 'exit 130' INT TERM
+work_dir
 
 if [[ ! -x "$work/venv/bin/python" ]]; then
   python3 -m venv "$work/venv"
@@ -71,7 +59,7 @@ for run in $(seq 1 "$RUNS"); do
   rss_kb="$(awk '/^VmRSS:/ { print $2 }' "/proc/$server_pid/status")"
   if [[ "$run" == 1 ]]; then
     curl -sS --fail-with-body -o "$work/decision.json" \
-      --json '{"state": "s123456", "discount": {"kind": "horizon", "steps": 40}}' \
+      --json "{\"state\": \"s$(( STATES / 2 ))\", \"discount\": {\"kind\": \"horizon\", \"steps\": 40}}" \
       "http://127.0.0.1:$port/v1/libraries/laplace/decide"
   fi
   stop_pids "$server_pid"
@@ -82,9 +70,9 @@ done
 echo
 echo "library: $STATES states × 8 policies × 64 γ, float32; file $(( file_bytes / 1048576 )) MiB," \
   "arrays as stored $(( array_bytes / 1048576 )) MiB; load average $(cut -d' ' -f1-3 /proc/loadavg)"
-python3 - "$work/decision.json" <<'PY'
+python3 - "$work/decision.json" "s$(( STATES / 2 ))" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1]))
-assert d["state"] == "s123456" and len(d["values"]) == 8, d
-print(f"decision at s123456: policy {d['policy']}, value {d['value']:.6f}, k = {d['k']}")
+assert d["state"] == sys.argv[2] and len(d["values"]) == 8, d
+print(f"decision at {sys.argv[2]}: policy {d['policy']}, value {d['value']:.6f}, k = {d['k']}")
 PY

@@ -24,19 +24,7 @@ command -v python3 >/dev/null 2>&1 || { echo "python3 is needed" >&2; exit 2; }
 source "$here/common.sh"
 release_binary
 
-if [[ -n "${KEEP:-}" ]]; then
-  work="$KEEP"
-  mkdir -p "$work"
-else
-  work="$(mktemp -d)"
-fi
-server_pid=""
-cleanup() {
-  [[ -z "$server_pid" ]] || stop_pids "$server_pid"
-  [[ -n "${KEEP:-}" ]] || rm -rf "$work"
-}
-trap cleanup EXIT
-trap 'exit 130' INT TERM
+work_dir
 
 name="open$SIZE"
 mkdir -p "$work/policies"
