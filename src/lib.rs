@@ -20,6 +20,9 @@
 //!   read, validate, write; the in-memory [`library::Library`].
 //! - [`decision`]: choosing among candidate rows (whatever source they come
 //!   from) under a spec, and the decision JSON.
+//! - [`learning`]: learning while serving: transitions checked and logged
+//!   (embedded redb, or NATS JetStream), count and TD estimators, snapshots,
+//!   and the versions they publish.
 //! - [`offline`]: making libraries and studying them: `fechner build`,
 //!   `fechner learn`, `fechner fidelity`.
 //! - [`figures`]: the paper's figures recomputed and drawn as SVG (`fechner figures`).
@@ -28,6 +31,7 @@
 
 pub mod decision;
 pub mod figures;
+pub mod learning;
 pub mod library;
 pub mod maths;
 pub mod offline;

@@ -30,6 +30,7 @@ pub struct DecisionView<'a, D: Describe> {
     about: &'a D,
     decision: &'a Decision,
     id: Option<&'a RawValue>,
+    version: Option<u64>,
 }
 
 impl<'a, D: Describe> DecisionView<'a, D> {
@@ -41,7 +42,16 @@ impl<'a, D: Describe> DecisionView<'a, D> {
             about,
             decision,
             id,
+            version: None,
         }
+    }
+
+    /// The view with `"version"` written after `values`: the version of
+    /// the library the decision was made on (reference §7.3).
+    #[must_use]
+    pub fn with_version(mut self, version: u64) -> Self {
+        self.version = Some(version);
+        self
     }
 }
 
@@ -99,6 +109,10 @@ impl<D: Describe> DecisionView<'_, D> {
             out.push(b'}');
         }
         out.push(b']');
+        if let Some(version) = self.version {
+            out.extend_from_slice(b",\"version\":");
+            write_u64(out, version);
+        }
         if let Some(id) = self.id {
             out.extend_from_slice(b",\"id\":");
             out.extend_from_slice(compact_json(id.get()).as_bytes());

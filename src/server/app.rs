@@ -3,7 +3,7 @@
 
 use super::error::ApiError;
 use super::layers;
-use super::routes::{self, admin, decide, episodes, health, libraries, rollout, web};
+use super::routes::{self, admin, decide, episodes, health, libraries, rollout, transitions, web};
 use super::state::AppState;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{Method, Uri};
@@ -43,6 +43,15 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/libraries/{id}/timeline", get(libraries::timeline))
         .route("/v1/libraries/{id}/episodes", post(episodes::start))
         .route("/v1/libraries/{id}/rollout", post(rollout::rollout))
+        .route(
+            "/v1/libraries/{id}/transitions",
+            post(transitions::transitions).layer(DefaultBodyLimit::max(
+                config
+                    .learn
+                    .as_ref()
+                    .map_or(config.body_limit, |l| l.body_limit),
+            )),
+        )
         .route("/v1/episodes/{id}/step", post(episodes::step))
         .route("/v1/episodes/{id}", delete(episodes::end))
         .route("/admin/reload", post(admin::reload))

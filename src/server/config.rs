@@ -1,6 +1,12 @@
 //! The service's settings: [`ServeArgs`] (flags and environment, for
 //! `fechner serve`) yields a [`Config`]; every default is written once, here.
 
+use crate::learning::estimate::{Settings, DEFAULT_PRIOR_WEIGHT};
+use crate::learning::transition::{BatchLimits, DEFAULT_MAX_BATCH};
+use crate::learning::{
+    LearnSettings, LogTarget, DEFAULT_PUBLISH_EVERY, DEFAULT_PUBLISH_INTERVAL_SECS,
+    DEFAULT_SNAPSHOT_EVERY,
+};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -24,6 +30,21 @@ pub const DEFAULT_BATCH_BODY_LIMIT: usize = 16 << 20;
 pub const DEFAULT_MAX_CONCURRENT_REQUESTS: usize = 1024;
 /// Default seconds of the shutdown drain (`--shutdown-grace`).
 pub const DEFAULT_SHUTDOWN_GRACE_SECS: u64 = 10;
+/// Default data directory of learning (`--data-dir`).
+pub const DEFAULT_DATA_DIR: &str = "./fechner-data";
+/// Default largest transitions body in bytes (`--learn-body-limit`).
+pub const DEFAULT_LEARN_BODY_LIMIT: usize = 4 << 20;
+
+/// Settings of learning while serving (`--learn`).
+#[derive(Debug, Clone)]
+pub struct LearnConfig {
+    /// The bearer token of the transitions route.
+    pub token: String,
+    /// Largest transitions body, in bytes.
+    pub body_limit: usize,
+    /// The log, the estimators, the versions.
+    pub settings: LearnSettings,
+}
 
 /// Settings of the service.
 #[derive(Debug, Clone)]
@@ -47,6 +68,9 @@ pub struct Config {
     /// Most requests answered at once on the `/v1` and `/admin` routes; past
     /// it a request is refused at once with 503 and `Retry-After`. At least 1.
     pub max_concurrent_requests: usize,
+    /// Learning while serving; `None` (the default) leaves the transitions
+    /// route answering 404.
+    pub learn: Option<LearnConfig>,
 }
 
 impl Default for Config {
@@ -61,6 +85,7 @@ impl Default for Config {
             body_limit: DEFAULT_BODY_LIMIT,
             batch_body_limit: DEFAULT_BATCH_BODY_LIMIT,
             max_concurrent_requests: DEFAULT_MAX_CONCURRENT_REQUESTS,
+            learn: None,
         }
     }
 }
@@ -70,6 +95,10 @@ impl Config {
     pub fn body_limit_for(&self, path: &str) -> usize {
         if path.ends_with("/decide/batch") {
             self.batch_body_limit
+        } else if path.ends_with("/transitions") {
+            self.learn
+                .as_ref()
+                .map_or(self.body_limit, |l| l.body_limit)
         } else {
             self.body_limit
         }
@@ -129,6 +158,66 @@ pub struct ServeArgs {
     /// Seconds requests in flight may take to finish after SIGTERM or Ctrl-C; then the process exits anyway.
     #[arg(long, env = "FECHNER_SHUTDOWN_GRACE", default_value_t = DEFAULT_SHUTDOWN_GRACE_SECS)]
     pub shutdown_grace: u64,
+    /// Learn while serving: take transitions at POST /v1/libraries/{id}/transitions (needs --learn-token).
+    #[arg(long, env = "FECHNER_LEARN")]
+    pub learn: bool,
+    /// Bearer token of the transitions route (compared in constant time).
+    #[arg(long, env = "FECHNER_LEARN_TOKEN", hide_env_values = true)]
+    pub learn_token: Option<String>,
+    /// Where learning keeps its snapshots and the embedded log.
+    #[arg(long, env = "FECHNER_DATA_DIR", default_value = DEFAULT_DATA_DIR)]
+    pub data_dir: PathBuf,
+    /// The transition log: embedded (redb in --data-dir) or nats://HOST:PORT (a JetStream stream several replicas share).
+    #[arg(long = "log", env = "FECHNER_LOG", default_value = "embedded", value_parser = LogTarget::parse)]
+    pub log: LogTarget,
+    /// Publish a new version after every this many transitions (0: never by count).
+    #[arg(long, env = "FECHNER_PUBLISH_EVERY", default_value_t = DEFAULT_PUBLISH_EVERY)]
+    pub publish_every: u64,
+    /// Seconds after which transitions not yet published are published (through a marker in the log; 0: never by time).
+    #[arg(long, env = "FECHNER_PUBLISH_INTERVAL", default_value_t = DEFAULT_PUBLISH_INTERVAL_SECS)]
+    pub publish_interval: u64,
+    /// Write a snapshot at a version once this many transitions were applied since the last one.
+    #[arg(long, env = "FECHNER_SNAPSHOT_EVERY", default_value_t = DEFAULT_SNAPSHOT_EVERY)]
+    pub snapshot_every: u64,
+    /// Weight of the shipped library: pseudo-counts per state and action of its model, or updates per state of its values.
+    #[arg(long, env = "FECHNER_PRIOR_WEIGHT", default_value_t = DEFAULT_PRIOR_WEIGHT)]
+    pub prior_weight: f64,
+    /// Largest transitions request body in bytes.
+    #[arg(long, env = "FECHNER_LEARN_BODY_LIMIT", default_value_t = DEFAULT_LEARN_BODY_LIMIT)]
+    pub learn_body_limit: usize,
+    /// Most transitions in one request.
+    #[arg(long, env = "FECHNER_LEARN_BATCH_LIMIT", default_value_t = DEFAULT_MAX_BATCH)]
+    pub learn_batch_limit: usize,
+    /// Refuse rewards outside this range: B (for [-B, B]) or LO,HI.
+    #[arg(long, env = "FECHNER_REWARD_BOUND", value_parser = parse_reward_bound, allow_hyphen_values = true)]
+    pub reward_bound: Option<(f64, f64)>,
+}
+
+/// `--reward-bound`: `B` for [−B, B], or `LO,HI`.
+///
+/// # Errors
+/// Not numbers, not finite, or LO > HI.
+pub fn parse_reward_bound(text: &str) -> Result<(f64, f64), String> {
+    let number = |t: &str| -> Result<f64, String> {
+        t.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("{t:?} is not a finite number"))
+    };
+    let (lo, hi) = match text.split_once(',') {
+        Some((lo, hi)) => (number(lo)?, number(hi)?),
+        None => {
+            let b = number(text)?;
+            (-b.abs(), b.abs())
+        }
+    };
+    if lo > hi {
+        return Err(format!(
+            "the range {lo},{hi} is empty: give LO,HI with LO <= HI"
+        ));
+    }
+    Ok((lo, hi))
 }
 
 impl ServeArgs {
@@ -144,6 +233,24 @@ impl ServeArgs {
             body_limit: self.body_limit,
             batch_body_limit: self.batch_body_limit,
             max_concurrent_requests: self.max_concurrent_requests,
+            learn: self.learn.then(|| LearnConfig {
+                token: self.learn_token.clone().unwrap_or_default(),
+                body_limit: self.learn_body_limit,
+                settings: LearnSettings {
+                    data_dir: self.data_dir.clone(),
+                    log: self.log.clone(),
+                    publish_every: self.publish_every,
+                    publish_interval: Duration::from_secs(self.publish_interval),
+                    snapshot_every: self.snapshot_every,
+                    estimate: Settings {
+                        prior_weight: self.prior_weight,
+                    },
+                    limits: BatchLimits {
+                        max_items: self.learn_batch_limit,
+                        reward_bound: self.reward_bound,
+                    },
+                },
+            }),
         }
     }
 

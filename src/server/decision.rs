@@ -125,7 +125,8 @@ pub fn decide_at(
     Ok(d)
 }
 
-/// Appends the decision JSON of `d`, made at state `s` of `loaded`, echoing `id`.
+/// Appends the decision JSON of `d`, made at state `s` of `loaded`, echoing
+/// `id`, with the version of `loaded`.
 pub fn write_decision(
     loaded: &LoadedLibrary,
     s: usize,
@@ -133,7 +134,9 @@ pub fn write_decision(
     id: Option<&RawValue>,
     out: &mut Vec<u8>,
 ) {
-    DecisionView::new(&AtState::new(loaded.lib(), s), d, id).write_json(out);
+    DecisionView::new(&AtState::new(loaded.lib(), s), d, id)
+        .with_version(loaded.version())
+        .write_json(out);
 }
 
 /// Checks an `id` before it is echoed: its text must read back in any JSON

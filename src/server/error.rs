@@ -49,6 +49,13 @@ pub enum ApiError {
     Overloaded,
     /// A fault of the service itself (500): logged, answered generically.
     Internal(String),
+    /// A learning route on a server started without `--learn` (404).
+    LearningOff(String),
+    /// A missing or wrong learn token (401).
+    LearnUnauthorized,
+    /// The transition log cannot store a batch (503): nothing of it was
+    /// acknowledged; the detail says why.
+    LogUnavailable(String),
 }
 
 impl ApiError {
@@ -61,7 +68,9 @@ impl ApiError {
     pub fn status(&self) -> StatusCode {
         match self {
             ApiError::MalformedJson(_) | ApiError::BadQuery(_) => StatusCode::BAD_REQUEST,
-            ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::Unauthorized | ApiError::LearnUnauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::LearningOff(_) => StatusCode::NOT_FOUND,
+            ApiError::LogUnavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::UnknownLibrary(_)
             | ApiError::UnknownEpisode(_)
             | ApiError::NoModel(_)
@@ -99,6 +108,9 @@ impl ApiError {
             ApiError::Timeout => "timeout",
             ApiError::Overloaded => "overloaded",
             ApiError::Internal(_) => "internal",
+            ApiError::LearningOff(_) => "learning-off",
+            ApiError::LearnUnauthorized => "unauthorized",
+            ApiError::LogUnavailable(_) => "log-unavailable",
         }
     }
 
@@ -121,6 +133,9 @@ impl ApiError {
             ApiError::Timeout => "request timed out",
             ApiError::Overloaded => "too many requests in flight",
             ApiError::Internal(_) => "internal error",
+            ApiError::LearningOff(_) => "learning is off",
+            ApiError::LearnUnauthorized => "missing or wrong learn token",
+            ApiError::LogUnavailable(_) => "the transition log is unavailable",
         }
     }
 
@@ -149,6 +164,11 @@ impl ApiError {
             ApiError::Timeout => "the request took longer than the service's timeout; ask for less work (fewer items, fewer steps)".into(),
             ApiError::Overloaded => "the service is answering as many requests as it is configured to (--max-concurrent-requests); retry after the Retry-After delay".into(),
             ApiError::Internal(_) => "the service failed to answer this request; it has been logged".into(),
+            ApiError::LearningOff(path) => format!(
+                "{path} takes transitions only on a server started with --learn (FECHNER_LEARN=true) and a --learn-token; this one was not"
+            ),
+            ApiError::LearnUnauthorized => "send the learn token as `Authorization: Bearer $FECHNER_LEARN_TOKEN`".into(),
+            ApiError::LogUnavailable(m) => format!("{m}; nothing of this batch was acknowledged: retry later (with the same Idempotency-Key)"),
         }
     }
 
@@ -167,6 +187,8 @@ impl ApiError {
                 | ApiError::UnsupportedMediaType
                 | ApiError::Overloaded
                 | ApiError::Timeout
+                | ApiError::LearningOff(_)
+                | ApiError::LearnUnauthorized
         )
     }
 
@@ -228,10 +250,13 @@ impl IntoResponse for ApiError {
                     HeaderValue::from(EPISODES_FULL_RETRY_AFTER_SECS),
                 );
             }
-            ApiError::NotReady | ApiError::Timeout | ApiError::Overloaded => {
+            ApiError::NotReady
+            | ApiError::Timeout
+            | ApiError::Overloaded
+            | ApiError::LogUnavailable(_) => {
                 headers.insert(header::RETRY_AFTER, HeaderValue::from(1u64));
             }
-            ApiError::Unauthorized => {
+            ApiError::Unauthorized | ApiError::LearnUnauthorized => {
                 headers.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
             }
             _ => {}

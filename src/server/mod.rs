@@ -21,11 +21,13 @@
 //! - `metrics`: the counters and their text. `layers`: request ids, spans,
 //!   metrics, timeout and concurrency around every handler.
 //! - `app`: the router of every route and its layers, and [`run`].
+//! - `bearer`: bearer tokens, compared in constant time.
 //! - `error`: the one error type, [`ApiError`]. `extract`: extractors that
 //!   answer in it. `ids`: unguessable ids. `startup`: `fechner serve`.
 
 mod app;
 mod batch;
+mod bearer;
 mod cache;
 mod config;
 mod decision;
@@ -42,10 +44,10 @@ mod state;
 
 pub use app::{app, run};
 pub use batch::MAX_BATCH_ITEMS;
-pub use config::{Config, LogFormat, ServeArgs, DEFAULT_MAX_CONCURRENT_REQUESTS};
+pub use config::{Config, LearnConfig, LogFormat, ServeArgs, DEFAULT_MAX_CONCURRENT_REQUESTS};
 pub use error::ApiError;
 pub use layers::REQUEST_LOG_TARGET;
 pub use registry::{load_directory, LoadedLibrary, Registry, MDP_SOURCE_SUFFIX, REFERENCE_ID};
 pub use routes::decide::DecideRequest;
 pub use startup::serve_command;
-pub use state::AppState;
+pub use state::{AppState, WeakAppState};

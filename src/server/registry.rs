@@ -15,6 +15,7 @@ pub struct LoadedLibrary {
     uid: u64,
     lib: Library,
     decisions: Arc<DecisionCounters>,
+    version: u64,
 }
 
 static NEXT_UID: AtomicU64 = AtomicU64::new(1);
@@ -27,7 +28,26 @@ impl LoadedLibrary {
             uid: NEXT_UID.fetch_add(1, Ordering::Relaxed),
             lib,
             decisions,
+            version: 0,
         }
+    }
+
+    /// Version `version` of this library (learnt while serving): the same
+    /// id and decision counters, a new uid.
+    pub fn next_version(&self, lib: Library, version: u64) -> LoadedLibrary {
+        LoadedLibrary {
+            id: self.id.clone(),
+            uid: NEXT_UID.fetch_add(1, Ordering::Relaxed),
+            lib,
+            decisions: Arc::clone(&self.decisions),
+            version,
+        }
+    }
+
+    /// The version in service: 0 for a library as loaded from its file, then
+    /// 1, 2, … as learning publishes estimates.
+    pub fn version(&self) -> u64 {
+        self.version
     }
 
     /// The id in URLs (the file stem).
@@ -85,6 +105,36 @@ impl Registry {
     /// The libraries, sorted by id.
     pub fn libraries(&self) -> &[Arc<LoadedLibrary>] {
         &self.libraries
+    }
+
+    /// This set with `lib` in place of the library of the same id.
+    pub fn with_replaced(&self, lib: Arc<LoadedLibrary>) -> Registry {
+        Registry {
+            libraries: self
+                .libraries
+                .iter()
+                .map(|l| {
+                    if l.id == lib.id {
+                        Arc::clone(&lib)
+                    } else {
+                        Arc::clone(l)
+                    }
+                })
+                .collect(),
+        }
+    }
+
+    /// This set with the libraries of `previous` kept for the ids in `keep`
+    /// (learning libraries keep their current version across a reload).
+    pub fn keeping(mut self, previous: &Registry, keep: &[String]) -> Registry {
+        for l in &mut self.libraries {
+            if keep.contains(&l.id) {
+                if let Some(prev) = previous.get(&l.id) {
+                    *l = Arc::clone(prev);
+                }
+            }
+        }
+        self
     }
 }
 

@@ -105,7 +105,17 @@ async fn serve(args: ServeArgs) -> ExitCode {
     for (id, lib) in &libraries {
         log_loaded(id, lib);
     }
+    let learn = config.learn.clone();
     let state = AppState::new(libraries, config);
+    if let Some(learn) = learn {
+        if learn.token.is_empty() {
+            tracing::error!(
+                "--learn needs --learn-token (FECHNER_LEARN_TOKEN): transitions change every client's answers, so the route takes a bearer token"
+            );
+            return ExitCode::FAILURE;
+        }
+        start_learning(&state, learn.settings).await;
+    }
     let listener = match tokio::net::TcpListener::bind(&args.addr).await {
         Ok(l) => l,
         Err(e) => {
@@ -125,6 +135,41 @@ async fn serve(args: ServeArgs) -> ExitCode {
             tracing::error!("serving failed: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Recovers every learning library from its log (before the server
+/// listens, so that it answers from the version its log is at) and
+/// attaches learning to `state`.
+async fn start_learning(state: &AppState, settings: crate::learning::LearnSettings) {
+    use crate::learning::runtime::Install;
+    use std::sync::Arc;
+    let libraries: Vec<(String, Arc<crate::library::Library>)> = state
+        .registry()
+        .libraries()
+        .iter()
+        .map(|l| (l.id().to_string(), Arc::new(l.lib().clone())))
+        .collect();
+    let weak = state.downgrade();
+    let install: Install = Arc::new(move |p| weak.upgrade().is_some_and(|s| s.install_version(p)));
+    let handle = tokio::runtime::Handle::current();
+    let started = tokio::task::spawn_blocking(move || {
+        crate::learning::Learning::start(settings, &libraries, install, &handle)
+    })
+    .await;
+    match started {
+        Ok(learning) => {
+            if let Some(f) = learning.failure() {
+                tracing::error!(
+                    problem = %f,
+                    "learning is unavailable: transitions are refused (503) until this is fixed and the server restarted"
+                );
+            }
+            let learning = Arc::new(learning);
+            learning.spawn_timers();
+            state.set_learning(learning);
+        }
+        Err(e) => tracing::error!("starting learning failed: {e}"),
     }
 }
 

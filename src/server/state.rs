@@ -8,10 +8,12 @@ use super::episode_table::Episodes;
 use super::error::ApiError;
 use super::metrics::{Metrics, ReloadTrigger};
 use super::registry::{load_directory, LoadedLibrary, Registry};
+use crate::learning::runtime::Published;
+use crate::learning::Learning;
 use crate::library::{Library, LibraryError};
 use arc_swap::ArcSwap;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock, Weak};
 
 #[derive(Debug)]
 struct Shared {
@@ -23,6 +25,22 @@ struct Shared {
     metrics: Metrics,
     reload: tokio::sync::Mutex<()>,
     in_flight: Arc<tokio::sync::Semaphore>,
+    learning: OnceLock<Arc<Learning>>,
+    /// Held by whoever swaps the registry (install, a new version), so that
+    /// no swap is lost to another; readers never take it.
+    swapping: std::sync::Mutex<()>,
+}
+
+/// A handle on the state that does not keep it alive (learning's
+/// publishers hold one).
+#[derive(Debug, Clone)]
+pub struct WeakAppState(Weak<Shared>);
+
+impl WeakAppState {
+    /// The state, while the service lives.
+    pub fn upgrade(&self) -> Option<AppState> {
+        self.0.upgrade().map(AppState)
+    }
 }
 
 /// The state of the service; cheap to clone.
@@ -52,13 +70,59 @@ impl AppState {
             ready: AtomicBool::new(false),
             metrics: Metrics::default(),
             reload: tokio::sync::Mutex::new(()),
+            learning: OnceLock::new(),
+            swapping: std::sync::Mutex::new(()),
         }))
+    }
+
+    /// A handle that does not keep the state alive.
+    pub fn downgrade(&self) -> WeakAppState {
+        WeakAppState(Arc::downgrade(&self.0))
+    }
+
+    /// Learning while serving, once started (`--learn`).
+    pub fn learning(&self) -> Option<&Arc<Learning>> {
+        self.0.learning.get()
+    }
+
+    /// Attaches learning (once; a second call is ignored).
+    pub fn set_learning(&self, learning: Arc<Learning>) {
+        let _ = self.0.learning.set(learning);
+    }
+
+    /// Puts a version learnt while serving in service, in place of the
+    /// library of the same id: requests in flight and episodes keep the
+    /// version they hold. `false` (nothing changed) when the id is not in
+    /// service or already serves this version or a later one.
+    pub fn install_version(&self, published: Published) -> bool {
+        let _swap = self.0.swapping.lock();
+        let current = self.0.registry.load_full();
+        let Some(old) = current.get(&published.id) else {
+            return false;
+        };
+        if published.version <= old.version() {
+            return false;
+        }
+        let next = Arc::new(old.next_version(published.library, published.version));
+        let registry = current.with_replaced(next);
+        let mut live: Vec<u64> = registry.libraries().iter().map(|l| l.uid()).collect();
+        self.0.registry.store(Arc::new(registry));
+        live.extend(self.0.episodes.library_uids());
+        self.0.cache.retain_libraries(&live);
+        true
     }
 
     /// Puts `libraries` in service, replacing the current set, and marks the
     /// service ready. Episodes keep the libraries they started on.
     pub fn install(&self, libraries: Vec<(String, Library)>) {
-        let registry = Registry::replacing(&self.0.registry.load(), libraries);
+        let _swap = self.0.swapping.lock();
+        let previous = self.0.registry.load_full();
+        let mut registry = Registry::replacing(&previous, libraries);
+        if let Some(learning) = self.learning() {
+            // A learning library keeps its learner and current version.
+            let ids: Vec<String> = learning.learners().map(|l| l.id().to_string()).collect();
+            registry = registry.keeping(&previous, &ids);
+        }
         let mut live: Vec<u64> = registry.libraries().iter().map(|l| l.uid()).collect();
         self.0.registry.store(Arc::new(registry));
         self.0.ready.store(true, Ordering::Release);

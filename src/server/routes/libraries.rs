@@ -2,6 +2,7 @@
 //! routes.
 
 use crate::decision::KJson;
+use crate::learning::LearningSummary;
 use crate::maths::discount::Order;
 use crate::server::decision::check_k;
 use crate::server::error::ApiError;
@@ -32,10 +33,16 @@ pub struct Summary<'a> {
     has_model: bool,
     default_k: KJson,
     max_k: u32,
+    version: u64,
+    learning: Option<LearningSummary>,
 }
 
-fn summary(l: &LoadedLibrary) -> Summary<'_> {
+fn summary<'a>(state: &AppState, l: &'a LoadedLibrary) -> Summary<'a> {
     let lib = l.lib();
+    let learning = state
+        .learning()
+        .and_then(|learning| learning.learner(l.id()).ok())
+        .map(|learner| learner.summary());
     Summary {
         id: l.id(),
         name: lib.name(),
@@ -48,6 +55,8 @@ fn summary(l: &LoadedLibrary) -> Summary<'_> {
         has_model: lib.model().is_some(),
         default_k: KJson(lib.default_k()),
         max_k: lib.max_k(),
+        version: l.version(),
+        learning,
     }
 }
 
@@ -62,7 +71,11 @@ pub async fn list(State(state): State<AppState>) -> Result<Response, ApiError> {
         return Err(ApiError::NotReady);
     }
     let registry = state.registry();
-    let libraries: Vec<Summary<'_>> = registry.libraries().iter().map(|l| summary(l)).collect();
+    let libraries: Vec<Summary<'_>> = registry
+        .libraries()
+        .iter()
+        .map(|l| summary(&state, l))
+        .collect();
     Ok(Json(List { libraries }).into_response())
 }
 
@@ -72,7 +85,7 @@ pub async fn get(
     PathParam(id): PathParam<String>,
 ) -> Result<Response, ApiError> {
     let loaded = state.library(&id)?;
-    Ok(Json(summary(&loaded)).into_response())
+    Ok(Json(summary(&state, &loaded)).into_response())
 }
 
 /// The timeline query.

@@ -12,6 +12,12 @@ pub async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
             header::CONTENT_TYPE,
             HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
         )],
-        state.render_metrics(),
+        {
+            let mut text = state.render_metrics();
+            if let Some(learning) = state.learning() {
+                text.push_str(&crate::learning::metrics::render(learning));
+            }
+            text
+        },
     )
 }

@@ -9,4 +9,5 @@ pub mod health;
 pub mod libraries;
 pub mod metrics;
 pub mod rollout;
+pub mod transitions;
 pub mod web;
