@@ -46,6 +46,8 @@ tags:
     description: Server-side episodes that shift the spec with time (Algorithm 1).
   - name: rollouts
     description: Whole episodes run inside the server on a library's model.
+  - name: learning
+    description: Transitions for libraries that learn while serving (`fechner serve --learn`).
   - name: admin
     description: Operations that need the admin token.
   - name: web
@@ -638,6 +640,73 @@ paths:
         '503':
           $ref: '#/components/responses/Unavailable'
 
+  /v1/libraries/{id}/transitions:
+    parameters:
+      - $ref: '#/components/parameters/LibraryId'
+      - $ref: '#/components/parameters/RequestIdHeader'
+    post:
+      tags: [learning]
+      operationId: postTransitions
+      summary: Teach a library (learning while serving)
+      description: |
+        Logged transitions `(s, a, r, s2, done, prob?)` for a library that learns while
+        serving (reference §7.10). Only on a server started with `--learn`; without it the
+        route answers 404 with a detail that says how to enable it. Needs
+        `Authorization: Bearer $FECHNER_LEARN_TOKEN` (checked before the body is read).
+        Every item is checked first, and a batch with one bad item is refused whole (422
+        naming the item and the field, e.g. `transitions[3].a`); the answer comes only once
+        the batch is durable in the log. A batch sent again with the same `Idempotency-Key`
+        is answered with its first sequence numbers and not stored twice. 503 when the log
+        cannot store it (an unwritable or full data directory, a NATS broker that does not
+        acknowledge): nothing of that batch was acknowledged.
+      security:
+        - learnToken: []
+      parameters:
+        - name: Idempotency-Key
+          in: header
+          required: false
+          description: 1 to 128 visible ASCII characters naming this batch.
+          schema:
+            type: string
+            minLength: 1
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/TransitionsRequest'
+            example:
+              transitions:
+                - {s: '0,0', a: right, r: 0.0, s2: '0,1', done: false}
+                - {s: '0,1', a: right, r: 0.0, s2: '0,2', done: false, prob: 0.25}
+      responses:
+        '200':
+          description: The batch is in the log.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TransitionsAccepted'
+              example: {accepted: 2, sequence: 2}
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '401':
+          $ref: '#/components/responses/Unauthorized'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
   /admin/reload:
     parameters:
       - $ref: '#/components/parameters/RequestIdHeader'
@@ -679,6 +748,10 @@ components:
       type: http
       scheme: bearer
       description: The value of `FECHNER_ADMIN_TOKEN` in the server's environment.
+    learnToken:
+      type: http
+      scheme: bearer
+      description: The value of `--learn-token` (`FECHNER_LEARN_TOKEN`).
 
   headers:
     RequestId:
@@ -725,7 +798,7 @@ components:
           schema:
             $ref: '#/components/schemas/Problem'
     Unauthorized:
-      description: A missing or wrong admin token.
+      description: A missing or wrong admin token (or learn token, for transitions).
       headers:
         x-request-id:
           $ref: '#/components/headers/RequestId'
@@ -786,7 +859,8 @@ components:
             $ref: '#/components/schemas/Problem'
     Unavailable:
       description: |
-        The libraries are not loaded yet, the request timed out, the episode table is full, or
+        The libraries are not loaded yet, the transition log cannot store a batch, the
+        request timed out, the episode table is full, or
         more requests are in flight than the service is configured for
         (`--max-concurrent-requests`, default 1024; such a request is refused at once, not
         queued); retry after `Retry-After` seconds.
@@ -1090,7 +1164,7 @@ components:
 
     Decision:
       type: object
-      required: [state, policy, action, value, k, values]
+      required: [state, policy, action, value, k, values, version]
       additionalProperties: false
       properties:
         state:
@@ -1112,6 +1186,10 @@ components:
           description: Every policy's value, in library order (only the subset, if one was given).
           items:
             $ref: '#/components/schemas/PolicyValue'
+        version:
+          type: integer
+          minimum: 0
+          description: The version of the library the decision was made on (reference §7.10); 0 for a library as loaded from its file, which is every library that does not learn.
         id:
           description: The request's `id`, when it had one.
 
@@ -1157,7 +1235,7 @@ components:
         `start`, `transitions` and perhaps `policies`.
     LibrarySummary:
       type: object
-      required: [id, name, states, policies, actions, gammas, horizon, timeline_source, has_model, default_k, max_k]
+      required: [id, name, states, policies, actions, gammas, horizon, timeline_source, has_model, default_k, max_k, version, learning]
       additionalProperties: false
       properties:
         id:
@@ -1203,6 +1281,86 @@ components:
           minimum: 1
           maximum: 1000
           description: The largest k answered (1000 for exact libraries).
+        version:
+          type: integer
+          minimum: 0
+          description: The version in service (0 as loaded; 1, 2, … as learning publishes).
+        learning:
+          description: For a library that learns while serving, where its log stands; null otherwise.
+          oneOf:
+            - type: 'null'
+            - $ref: '#/components/schemas/LearningState'
+
+    LearningState:
+      type: object
+      required: [transitions_applied, last_sequence, version_sequence, log]
+      additionalProperties: false
+      properties:
+        transitions_applied:
+          type: integer
+          minimum: 0
+          description: Transitions of the log applied to the estimate.
+        last_sequence:
+          type: integer
+          minimum: 0
+          description: The last sequence number known to be in the log.
+        version_sequence:
+          type: integer
+          minimum: 0
+          description: The sequence number the version in service was made at.
+        log:
+          enum: [embedded, nats]
+          description: Where the log is kept.
+
+    Transition:
+      type: object
+      required: [s, a, r, s2, done]
+      additionalProperties: false
+      properties:
+        s:
+          $ref: '#/components/schemas/State'
+        a:
+          description: The action taken, by name or index.
+          type: [string, integer]
+        r:
+          type: number
+          description: The reward (finite; within `--reward-bound` when the server sets one).
+        s2:
+          $ref: '#/components/schemas/State'
+        done:
+          type: boolean
+          description: Whether the episode ended with this transition.
+        prob:
+          type: number
+          exclusiveMinimum: 0
+          maximum: 1
+          description: The probability the behaviour policy gave `a` at `s` (off-policy weights of stochastic policies).
+
+    TransitionsRequest:
+      type: object
+      required: [transitions]
+      additionalProperties: false
+      properties:
+        transitions:
+          type: array
+          minItems: 1
+          maxItems: 10000
+          items:
+            $ref: '#/components/schemas/Transition'
+
+    TransitionsAccepted:
+      type: object
+      required: [accepted, sequence]
+      additionalProperties: false
+      properties:
+        accepted:
+          type: integer
+          minimum: 1
+          description: How many transitions the batch held.
+        sequence:
+          type: integer
+          minimum: 1
+          description: The sequence number of its last transition in the library's log (its first is sequence − accepted + 1).
 
     LibraryList:
       type: object

@@ -16,6 +16,6 @@ fi
 # The oldest and the newest release bundled.
 for version in 1.25.0 1.37.0; do
   python3 -m kubernetes_validate --strict --quiet --kubernetes-version "$version" \
-    deployment.yaml service.yaml hpa.yaml
+    deployment.yaml service.yaml hpa.yaml learning/nats.yaml
   echo "deploy/k8s: valid against Kubernetes $version"
 done

@@ -4,7 +4,7 @@
 //! stderr, with every cause, and exit status 2 (input) or 1 (anything else).
 
 use clap::{Args, Parser, Subcommand};
-use fechner::decision::{decide, to_json, AtState};
+use fechner::decision::{decide, AtState, DecisionView};
 use fechner::library::{is_safetensors, Library};
 use fechner::maths::discount::{Discount, Order};
 use fechner::maths::policy::PolicySpec;
@@ -40,7 +40,8 @@ enum Command {
     /// (markdown table on stdout).
     Fidelity(FidelityArgs),
     /// Learn a Laplace-only library by TD(0) over the whole γ grid at once,
-    /// from episodes sampled on the MDP or from logged transitions.
+    /// from episodes sampled on the MDP or from logged transitions; or, with
+    /// --library, apply logged transitions to a library as `serve --learn` does.
     Learn(LearnArgs),
     /// Redraw the paper's figures 1–6 and S1 from this crate's own maths, as
     /// SVG files in OUTDIR.
@@ -137,7 +138,19 @@ impl FidelityArgs {
 struct LearnArgs {
     /// The MDP file (JSON): states, actions, policies, and the model
     /// episodes are sampled on.
-    mdp: PathBuf,
+    #[arg(required_unless_present = "library")]
+    mdp: Option<PathBuf>,
+    /// Instead of an MDP: a library to which --transitions are applied with
+    /// the estimators of `serve --learn` (its model's counts, or TD over its
+    /// values); writes the library the server publishes after them.
+    #[arg(long, conflicts_with_all = ["mdp", "policy", "episodes", "policies"], requires = "transitions")]
+    library: Option<PathBuf>,
+    /// With --library: the weight of the shipped library (as `serve --prior-weight`).
+    #[arg(long, default_value_t = fechner::learning::estimate::DEFAULT_PRIOR_WEIGHT)]
+    prior_weight: f64,
+    /// With --library: the pooling weight (as `serve --pool-weight`).
+    #[arg(long, default_value_t = fechner::learning::estimate::DEFAULT_POOL_WEIGHT)]
+    pool_weight: f64,
     /// Where to write the library (`.json` or `.safetensors`).
     #[arg(short, long)]
     output: PathBuf,
@@ -156,8 +169,9 @@ struct LearnArgs {
     /// Timeline range H of the library.
     #[arg(long, default_value_t = DEFAULT_HORIZON)]
     horizon: usize,
-    /// Learn from logged transitions (JSON lines {"s","a","r","s2","done"}) instead.
-    #[arg(long, requires = "policy")]
+    /// Learn from logged transitions (JSON lines {"s","a","r","s2","done"}) instead
+    /// (with --policy, or with --library).
+    #[arg(long)]
     transitions: Option<PathBuf>,
     /// The policy the logged transitions follow.
     #[arg(long)]
@@ -377,7 +391,12 @@ fn run_decide(args: &DecideArgs) -> Result<(), Failure> {
         .weights(&discount, k)
         .map_err(|e| Failure::input(e.to_string()))?;
     let at = AtState::new(&lib, s);
-    println!("{}", to_json(&at, &decide(&at, k, &weights, None)));
+    let mut out = Vec::with_capacity(512);
+    // A library as loaded from its file is version 0, as the service says.
+    DecisionView::new(&at, &decide(&at, k, &weights, None), None)
+        .with_version(0)
+        .write_json(&mut out);
+    println!("{}", String::from_utf8_lossy(&out));
     Ok(())
 }
 
@@ -388,11 +407,61 @@ fn run_fidelity(args: &FidelityArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// `fechner learn --library LIB --transitions LOG`: the estimators of
+/// learning while serving, offline.
+fn run_learn_library(args: &LearnArgs, lib_path: &Path, log: &Path) -> Result<(), Failure> {
+    use fechner::learning::estimate::{Base, Settings};
+    use fechner::learning::transition::{parse_batch, BatchError, BatchLimits};
+    check_output(&args.output)?;
+    let lib = Library::load(lib_path).map_err(|e| Failure::input(e.to_string()))?;
+    let text = std::fs::read_to_string(log)
+        .map_err(|e| Failure::input_from(format!("{}: cannot read", log.display()), e))?;
+    let base = Base::new(
+        std::sync::Arc::new(lib),
+        Settings {
+            prior_weight: args.prior_weight,
+            pool_weight: args.pool_weight,
+        },
+    )
+    .map_err(|e| Failure::input(format!("{}: {e}", lib_path.display())))?;
+    let mut estimate = base.fresh();
+    let limits = BatchLimits {
+        max_items: 1,
+        reward_bound: None,
+    };
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let batch = format!("{{\"transitions\":[{line}]}}");
+        let parsed = parse_batch(batch.as_bytes(), base.library(), &limits).map_err(|e| {
+            let what = match e {
+                BatchError::Syntax(m) => format!("not valid JSON: {m}"),
+                BatchError::Invalid(e) => e.to_string().replacen("transitions[0].", "", 1),
+            };
+            Failure::input(format!("{}: line {}: {what}", log.display(), i + 1))
+        })?;
+        for t in &parsed {
+            base.apply(&mut estimate, t);
+        }
+    }
+    let library = base
+        .publish(&estimate)
+        .map_err(|e| Failure::input(format!("{}: {e}", lib_path.display())))?;
+    write_library(&library, &args.output)
+}
+
 fn run_learn(args: &LearnArgs) -> Result<(), Failure> {
+    if let (Some(lib), Some(log)) = (&args.library, &args.transitions) {
+        return run_learn_library(args, lib, log);
+    }
     let opts = args.options()?;
     check_output(&args.output)?;
-    let doc = read_json(&args.mdp)?;
-    let name = stem(&args.mdp);
+    let Some(mdp) = &args.mdp else {
+        return Err(Failure::input("give an MDP file, or --library"));
+    };
+    let doc = read_json(mdp)?;
+    let name = stem(mdp);
     let library = match (&args.transitions, &args.policy) {
         (Some(path), Some(policy)) => {
             let text = std::fs::read_to_string(path)
@@ -400,7 +469,12 @@ fn run_learn(args: &LearnArgs) -> Result<(), Failure> {
             learn_from_transitions(&doc, &name, &opts, policy, &text)
                 .map_err(|e| Failure::input(format!("{}: {e}", path.display())))?
         }
-        _ => learn_from_mdp(&doc, &name, &opts).map_err(in_file(&args.mdp))?,
+        (Some(_), None) => {
+            return Err(Failure::input(
+                "--transitions needs --policy (the policy they follow), or --library",
+            ))
+        }
+        _ => learn_from_mdp(&doc, &name, &opts).map_err(in_file(mdp))?,
     };
     write_library(&library, &args.output)
 }

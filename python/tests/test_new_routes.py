@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import fechner
-from conftest import Server, binary_help
+from conftest import Server, binary_help, wait_for
 
 H = 256
 # The default grid of a library: 64 factors, σ = −ln γ log-spaced over [1/(4H), 4], increasing.
@@ -134,10 +134,12 @@ def test_model_library_decisions(start_server) -> None:  # type: ignore[no-untyp
             assert ep.step(obs[1]) == c.decide(lib, obs[1], fechner.horizon(19))
 
 
-def test_transitions_feed_a_learning_library(start_server) -> None:  # type: ignore[no-untyped-def]
+def test_transitions_feed_a_learning_library(start_server, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     if "--learn" not in binary_help("serve"):
         pytest.skip("fechner serve has no --learn flag yet")
-    s: Server = start_server("--learn", "--learn-token", "s3cret")
+    s: Server = start_server(
+        "--learn", "--learn-token", "s3cret", "--data-dir", str(tmp_path / "data"), "--publish-every", "3"
+    )
     s.require("POST", "/v1/libraries/{id}/transitions")
     moves = [
         fechner.Transition("0,0", "right", 0.0, "0,1", False),
@@ -151,3 +153,5 @@ def test_transitions_feed_a_learning_library(start_server) -> None:  # type: ign
         second = c.transitions("fig5", [{"s": "0,2", "a": "right", "r": 0.0, "s2": "0,3", "done": False}])
         assert second.accepted == 1 and second.sequence > first.sequence
         assert c.decide("fig5", "0,0", fechner.horizon(20)).version is not None
+        # Three transitions make version 1 (--publish-every 3), soon.
+        wait_for(lambda: c.decide("fig5", "0,0", fechner.horizon(20)).version == 1, timeout=30)

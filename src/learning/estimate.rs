@@ -39,7 +39,15 @@ pub struct Settings {
     /// action of its model, or updates per state of its values (> 0 for a
     /// model; ≥ 0 for values).
     pub prior_weight: f64,
+    /// κ: for a gridworld model, the concentration of a cell's own dynamics
+    /// around the estimate pooled over all cells, in the model averaging of
+    /// [`CountModel`] (0: no pooling, each cell on its own).
+    pub pool_weight: f64,
 }
+
+/// Default pooling weight (`--pool-weight`), chosen on the learning curves of
+/// the README.
+pub const DEFAULT_POOL_WEIGHT: f64 = 0.25;
 
 /// Default prior weight (`--prior-weight`), chosen on the learning curves
 /// of the README: one pseudo-count per state and action.
@@ -49,6 +57,7 @@ impl Default for Settings {
     fn default() -> Self {
         Settings {
             prior_weight: DEFAULT_PRIOR_WEIGHT,
+            pool_weight: DEFAULT_POOL_WEIGHT,
         }
     }
 }
@@ -95,6 +104,12 @@ impl Base {
     /// A library with exact timelines and no model, or a prior weight out of
     /// range.
     pub fn new(lib: Arc<Library>, settings: Settings) -> Result<Base, InputError> {
+        if !(settings.pool_weight.is_finite() && settings.pool_weight >= 0.0) {
+            return Err(InputError::new(
+                "--pool-weight",
+                format!("must be a finite number >= 0, got {}", settings.pool_weight),
+            ));
+        }
         if !(settings.prior_weight.is_finite() && settings.prior_weight >= 0.0) {
             return Err(InputError::new(
                 "--prior-weight",
@@ -154,9 +169,11 @@ impl Base {
     /// The estimate before any transition: the shipped model or values.
     pub fn fresh(&self) -> Estimate {
         match (&self.kind, self.lib.model()) {
-            (Kind::Model(_), Some(model)) => {
-                Estimate::Counts(CountModel::new(model.mdp(), self.settings.prior_weight))
-            }
+            (Kind::Model(_), Some(model)) => Estimate::Counts(CountModel::new(
+                model.mdp(),
+                self.settings.prior_weight,
+                self.settings.pool_weight,
+            )),
             _ => Estimate::Values(TdEstimate::new(
                 self.lib.gammas().to_vec(),
                 &self.lib.values().to_f64(),
@@ -263,9 +280,12 @@ impl Base {
     pub fn decode(&self, bytes: &[u8]) -> Option<Estimate> {
         let mut r = Reader::new(bytes);
         let estimate = match (r.u8()?, &self.kind, self.lib.model()) {
-            (1, Kind::Model(_), Some(model)) => {
-                Estimate::Counts(CountModel::decode(&mut r, model.mdp())?)
-            }
+            (1, Kind::Model(_), Some(model)) => Estimate::Counts(CountModel::decode(
+                &mut r,
+                model.mdp(),
+                self.settings.prior_weight,
+                self.settings.pool_weight,
+            )?),
             (2, Kind::Values, _) => Estimate::Values(TdEstimate::decode(
                 &mut r,
                 self.lib.gammas().to_vec(),
@@ -390,5 +410,6 @@ fn fingerprint(lib: &Library, settings: &Settings) -> u64 {
         h.str(&m.document().to_string());
     }
     h.u64(settings.prior_weight.to_bits());
+    h.u64(settings.pool_weight.to_bits());
     h.finish()
 }

@@ -171,13 +171,18 @@ impl Learner {
                 .unwrap_or_else(|_| Err(LogError("the log writer has stopped".into()))),
             #[cfg(feature = "nats")]
             Log::Nats(log) => match log.append(&self.log_name, &entry).await {
-                Ok(pos) => self.range_of(pos).await,
+                Ok((pos, duplicate)) => self
+                    .range_of(pos)
+                    .await
+                    .map(|r| Appended { duplicate, ..r }),
                 Err(e) => Err(e),
             },
         };
         match &result {
             Ok(range) => {
-                self.stats.accepted.fetch_add(n, Ordering::Relaxed);
+                if !range.duplicate {
+                    self.stats.accepted.fetch_add(n, Ordering::Relaxed);
+                }
                 self.stats.saw_sequence(range.last);
             }
             Err(_) => {
@@ -238,10 +243,15 @@ impl Learner {
                     .await
                     .unwrap_or_else(|_| Err(LogError("stopped".into()))),
                 #[cfg(feature = "nats")]
-                Log::Nats(log) => log
-                    .append(&self.log_name, &Entry::Publish)
-                    .await
-                    .map(|_| Appended { first: 0, last: 0 }),
+                Log::Nats(log) => {
+                    log.append(&self.log_name, &Entry::Publish)
+                        .await
+                        .map(|_| Appended {
+                            first: 0,
+                            last: 0,
+                            duplicate: false,
+                        })
+                }
             };
             if let Err(e) = result {
                 tracing::warn!(library = %self.id, error = %e, "cannot append a publish marker");

@@ -194,6 +194,7 @@ impl Applier {
                             Appended {
                                 first,
                                 last: self.progress.sequence,
+                                duplicate: false,
                             },
                         );
                         while r.len() > RANGES_KEPT {

@@ -14,6 +14,7 @@
 //! `1/√(fewest updates of a state the policy acts in)`, which sets its
 //! max_k.
 
+use crate::learning::td::{stated_precision, TdGrid, MAX_PRECISION};
 use crate::library::{Library, Numbers, Parts, MAX_HORIZON};
 use crate::maths::discount::{Order, PostK};
 use crate::maths::evaluate::default_gammas;
@@ -66,24 +67,17 @@ pub struct Transition {
     pub done: bool,
 }
 
-/// The TD(0) learner of one policy over a γ grid.
+/// The TD(0) learner of one policy over a γ grid: the estimator of learning
+/// while serving ([`TdGrid`]), from zero values with no prior weight.
 struct Learner<'a> {
     gammas: &'a [f64],
-    /// `v[s · m + j]`.
-    v: Vec<f64>,
-    visits: Vec<u64>,
+    td: TdGrid,
 }
 
 impl Learner<'_> {
     fn update(&mut self, t: Transition) {
-        let m = self.gammas.len();
-        self.visits[t.s] += 1;
-        let alpha = (self.visits[t.s] as f64).powf(-0.7);
-        for (j, &g) in self.gammas.iter().enumerate() {
-            let next = if t.done { 0.0 } else { self.v[t.s2 * m + j] };
-            let x = &mut self.v[t.s * m + j];
-            *x += alpha * (t.r + g * next - *x);
-        }
+        self.td
+            .update(self.gammas, t.s, t.r, t.s2, !t.done, 0.0, 1.0);
     }
 }
 
@@ -101,8 +95,7 @@ pub fn learn_from_mdp(doc: &Value, name: &str, opts: &LearnOptions) -> Result<Li
         let starts: Vec<usize> = (0..n).filter(|&s| policy.actions[s].acts()).collect();
         let mut learner = Learner {
             gammas: &gammas,
-            v: vec![0.0; n * gammas.len()],
-            visits: vec![0; n],
+            td: TdGrid::zeros(n, gammas.len()),
         };
         if !starts.is_empty() {
             for _ in 0..opts.episodes {
@@ -122,11 +115,11 @@ pub fn learn_from_mdp(doc: &Value, name: &str, opts: &LearnOptions) -> Result<Li
         fewest = fewest.min(
             starts
                 .iter()
-                .map(|&s| learner.visits[s])
+                .map(|&s| learner.td.visits[s])
                 .min()
                 .unwrap_or(u64::MAX),
         );
-        values.extend_from_slice(&learner.v);
+        values.extend_from_slice(&learner.td.v);
     }
     finish(doc, name, &mdp, policies, gammas, values, fewest, opts)
 }
@@ -154,8 +147,7 @@ pub fn learn_from_transitions(
         .ok_or_else(|| InputError::new("--policy", format!("unknown policy {policy:?}")))?;
     let mut learner = Learner {
         gammas: &gammas,
-        v: vec![0.0; n * gammas.len()],
-        visits: vec![0; n],
+        td: TdGrid::zeros(n, gammas.len()),
     };
     for (i, line) in lines.lines().enumerate() {
         if line.trim().is_empty() {
@@ -199,12 +191,12 @@ pub fn learn_from_transitions(
     }
     let fewest = (0..n)
         .filter(|&s| policies[target].actions[s].acts())
-        .map(|s| learner.visits[s])
+        .map(|s| learner.td.visits[s])
         .min()
         .unwrap_or(u64::MAX);
     let m = gammas.len();
     let mut values = vec![0.0; policies.len() * n * m];
-    values[target * n * m..(target + 1) * n * m].copy_from_slice(&learner.v);
+    values[target * n * m..(target + 1) * n * m].copy_from_slice(&learner.td.v);
     finish(doc, name, &mdp, policies, gammas, values, fewest, opts)
 }
 
@@ -241,10 +233,10 @@ fn finish(
     opts: &LearnOptions,
 ) -> Result<Library, InputError> {
     let name = if mdp.name.is_empty() { name } else { &mdp.name };
-    let precision = if fewest == u64::MAX || fewest == 0 {
-        0.5
+    let precision = if fewest == u64::MAX {
+        MAX_PRECISION
     } else {
-        (1.0 / (fewest as f64).sqrt()).clamp(1e-9, 0.5)
+        stated_precision(fewest as f64)
     };
     let lib = Library::from_parts(Parts {
         name: name.to_string(),

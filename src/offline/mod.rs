@@ -10,3 +10,4 @@
 pub mod build;
 pub mod fidelity;
 pub mod learn;
+pub mod online;

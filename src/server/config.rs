@@ -1,7 +1,7 @@
 //! The service's settings: [`ServeArgs`] (flags and environment, for
 //! `fechner serve`) yields a [`Config`]; every default is written once, here.
 
-use crate::learning::estimate::{Settings, DEFAULT_PRIOR_WEIGHT};
+use crate::learning::estimate::{Settings, DEFAULT_POOL_WEIGHT, DEFAULT_PRIOR_WEIGHT};
 use crate::learning::transition::{BatchLimits, DEFAULT_MAX_BATCH};
 use crate::learning::{
     LearnSettings, LogTarget, DEFAULT_PUBLISH_EVERY, DEFAULT_PUBLISH_INTERVAL_SECS,
@@ -182,6 +182,9 @@ pub struct ServeArgs {
     /// Weight of the shipped library: pseudo-counts per state and action of its model, or updates per state of its values.
     #[arg(long, env = "FECHNER_PRIOR_WEIGHT", default_value_t = DEFAULT_PRIOR_WEIGHT)]
     pub prior_weight: f64,
+    /// For a gridworld model: the weight of the estimate pooled over all cells as the prior of each state and action (0: none).
+    #[arg(long, env = "FECHNER_POOL_WEIGHT", default_value_t = DEFAULT_POOL_WEIGHT)]
+    pub pool_weight: f64,
     /// Largest transitions request body in bytes.
     #[arg(long, env = "FECHNER_LEARN_BODY_LIMIT", default_value_t = DEFAULT_LEARN_BODY_LIMIT)]
     pub learn_body_limit: usize,
@@ -244,6 +247,7 @@ impl ServeArgs {
                     snapshot_every: self.snapshot_every,
                     estimate: Settings {
                         prior_weight: self.prior_weight,
+                        pool_weight: self.pool_weight,
                     },
                     limits: BatchLimits {
                         max_items: self.learn_batch_limit,

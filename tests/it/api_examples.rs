@@ -33,6 +33,7 @@ const OPERATIONS: &[(&str, &str)] = &[
     ("post", "/v1/episodes/{id}/step"),
     ("delete", "/v1/episodes/{id}"),
     ("post", "/v1/libraries/{id}/rollout"),
+    ("post", "/v1/libraries/{id}/transitions"),
     ("post", "/admin/reload"),
 ];
 
@@ -975,10 +976,80 @@ async fn contract() {
     api.covered.lock().unwrap().extend(admin.covered());
 
     metrics(&api).await;
+    transitions(&api).await;
 
     let covered = api.covered();
     let missed: Vec<_> = operations().difference(&covered).cloned().collect();
     assert!(missed.is_empty(), "operations not exercised: {missed:?}");
+}
+
+/// Transitions: 404 without `--learn`; with it 401 without the token, 422 for
+/// a bad item, 200 with the sequence, and the version in the summary and
+/// decisions that follow.
+async fn transitions(api: &Api) {
+    let batch = json!({"transitions": [
+        {"s": "0,0", "a": "right", "r": 0.0, "s2": "0,1", "done": false},
+        {"s": "0,1", "a": 3, "r": 0.0, "s2": "0,2", "done": false, "prob": 0.25},
+    ]});
+    api.post("/v1/libraries/{id}/transitions", &[LIB], batch.clone())
+        .expect(404)
+        .await;
+    let data = tempfile::tempdir().unwrap();
+    let server = crate::support::binary::Serve::builtin()
+        .args([
+            "--learn",
+            "--learn-token",
+            "tok",
+            "--publish-every",
+            "2",
+            "--publish-interval",
+            "0",
+            "--data-dir",
+        ])
+        .args([data.path().as_os_str()])
+        .start();
+    let learn = Api::new(&server.base, document());
+    wait_ready(&learn).await;
+    learn
+        .post("/v1/libraries/{id}/transitions", &[LIB], batch.clone())
+        .expect(401)
+        .await;
+    learn
+        .post(
+            "/v1/libraries/{id}/transitions",
+            &[LIB],
+            json!({"transitions": [{"s": "0,0", "a": "fly", "r": 0, "s2": "0,1", "done": false}]}),
+        )
+        .header("authorization", "Bearer tok")
+        .expect(422)
+        .await;
+    let ok = learn
+        .post("/v1/libraries/{id}/transitions", &[LIB], batch)
+        .header("authorization", "Bearer tok")
+        .header("idempotency-key", "contract-1")
+        .expect(200)
+        .await;
+    assert_eq!(ok.json, json!({"accepted": 2, "sequence": 2}));
+    let deadline = Instant::now() + STARTUP;
+    loop {
+        let s = learn.get("/v1/libraries/{id}", &[LIB]).expect(200).await;
+        if s.json["version"] == 1 {
+            assert_eq!(s.json["learning"]["transitions_applied"], 2);
+            break;
+        }
+        assert!(Instant::now() < deadline, "no version 1: {}", s.json);
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let d = learn
+        .post(
+            "/v1/libraries/{id}/decide",
+            &[LIB],
+            json!({"state": "0,0", "discount": horizon(20)}),
+        )
+        .expect(200)
+        .await;
+    assert_eq!(d.json["version"], 1);
+    api.covered.lock().unwrap().extend(learn.covered());
 }
 
 async fn health(api: &Api) {

@@ -13,6 +13,7 @@ mod figures;
 mod fuzz;
 mod hostile;
 mod laplace;
+mod learning;
 mod library;
 #[cfg(unix)]
 mod lifecycle;
@@ -20,5 +21,7 @@ mod limits;
 mod mdp;
 mod ops;
 mod reference;
+#[cfg(feature = "nats")]
+mod replicas;
 mod server;
 mod weights;

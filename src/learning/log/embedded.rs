@@ -333,7 +333,11 @@ impl Writer {
                         .map_err(|e| map(e.into()))?
                         .map(|v| v.value());
                     if let Some((_, first, last)) = seen {
-                        outcomes.push(Outcome::Duplicate(Appended { first, last }));
+                        outcomes.push(Outcome::Duplicate(Appended {
+                            first,
+                            last,
+                            duplicate: true,
+                        }));
                         continue;
                     }
                 }
@@ -348,6 +352,7 @@ impl Writer {
                 let range = Appended {
                     first: seq + 1,
                     last: seq + entry.len() as u64,
+                    duplicate: false,
                 };
                 entries
                     .insert((name.as_str(), pos), entry.encode().as_slice())

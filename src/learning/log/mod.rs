@@ -106,6 +106,8 @@ pub struct Appended {
     pub first: u64,
     /// The last transition's.
     pub last: u64,
+    /// Whether the batch was in the log already (sent again with its key).
+    pub duplicate: bool,
 }
 
 /// Why an append was not acknowledged: the log could not store it, and

@@ -124,11 +124,12 @@ impl NatsLog {
         }
     }
 
-    /// Appends `entry` to log `name`: its position once the stream has it.
+    /// Appends `entry` to log `name`: its position once the stream has it,
+    /// and whether it was there already (a duplicate of its `Nats-Msg-Id`).
     ///
     /// # Errors
     /// No acknowledgement within [`APPEND_DEADLINE`].
-    pub async fn append(&self, name: &str, entry: &Entry) -> Result<u64, LogError> {
+    pub async fn append(&self, name: &str, entry: &Entry) -> Result<(u64, bool), LogError> {
         let id = match entry {
             Entry::Batch { key: Some(k), .. } => format!("k:{name}:{k}"),
             _ => format!(
@@ -156,7 +157,7 @@ impl NatsLog {
                 Err(e) => Err(e.to_string()),
             };
             match acked {
-                Ok(ack) => return Ok(ack.sequence),
+                Ok(ack) => return Ok((ack.sequence, ack.duplicate)),
                 Err(e) => {
                     last_error = e;
                     tokio::time::sleep(Duration::from_millis(200)).await;
