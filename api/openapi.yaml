@@ -226,6 +226,8 @@ paths:
                 has_model: true
                 default_k: 30
                 max_k: 1000
+                version: 0
+                learning: null
         '404':
           $ref: '#/components/responses/NotFound'
         '405':
@@ -333,6 +335,7 @@ paths:
                 values:
                   - {policy: A, value: 0.99, action: up}
                   - {policy: B, value: 1.93, action: right}
+                version: 0
         '400':
           $ref: '#/components/responses/BadRequest'
         '404':

@@ -457,7 +457,7 @@ fn start_learner(
         Log::Nats(l) => {
             let last = handle.block_on(l.last_position(&name))?;
             handle.spawn(l.clone().follow(name.clone(), from, feed_tx.clone()));
-            while applier.progress().resume_position <= last {
+            while last > 0 && applier.progress().resume_position <= last {
                 match feed_rx.recv_timeout(Duration::from_secs(60)) {
                     Ok((pos, e)) => applier.apply(pos, &e, &mut |j| job = Some(j)),
                     Err(_) => {

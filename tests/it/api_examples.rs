@@ -609,13 +609,14 @@ fn validator_rejects_wrong_bodies() {
     let s = |name: &str| json!({"$ref": format!("#/components/schemas/{name}")});
     let decision = json!({"state": "0,0", "policy": "B", "action": "right", "value": 1.5, "k": 30,
                           "values": [{"policy": "A", "value": 0.5, "action": "up"},
-                                     {"policy": "B", "value": 1.5, "action": "right", "action_probs": {"right": 1.0}}]});
+                                     {"policy": "B", "value": 1.5, "action": "right", "action_probs": {"right": 1.0}}],
+                          "version": 0});
     let problem = json!({"type": "about:blank", "title": "invalid input", "status": 422, "detail": "discount.gamma: must be in (0, 1)"});
     let good: &[(&str, Value)] = &[
         ("Decision", decision.clone()),
         (
             "Decision",
-            json!({"state": "4,4", "policy": null, "action": null, "value": null, "k": "exact", "values": [], "id": [1]}),
+            json!({"state": "4,4", "policy": null, "action": null, "value": null, "k": "exact", "values": [], "version": 3, "id": [1]}),
         ),
         ("Problem", problem.clone()),
         (

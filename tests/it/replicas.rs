@@ -95,17 +95,15 @@ impl Nats {
         }
     }
 
-    /// Stops it (SIGTERM, as a restart does) and starts it again on the
-    /// same port and store.
-    fn restart(&mut self) {
+    /// Stops it (SIGTERM, as a restart does); [`Nats::spawn`] starts it
+    /// again on the same port and store.
+    fn stop(&mut self) {
         if let Some(mut c) = self.child.take() {
             let _ = Command::new("kill")
                 .args(["-TERM", &c.id().to_string()])
                 .status();
             let _ = c.wait();
         }
-        std::thread::sleep(Duration::from_millis(300));
-        self.spawn();
     }
 }
 
@@ -287,7 +285,7 @@ async fn a_broker_restart_loses_nothing_acknowledged() {
     let Some(bin) = require_nats("a_broker_restart_loses_nothing_acknowledged") else {
         return;
     };
-    let nats = std::sync::Mutex::new(Nats::start(bin));
+    let nats = std::sync::Arc::new(std::sync::Mutex::new(Nats::start(bin)));
     let dirs: Vec<tempfile::TempDir> = (0..2)
         .map(|_| tempfile::tempdir().expect("tempdir"))
         .collect();
@@ -297,13 +295,21 @@ async fn a_broker_restart_loses_nothing_acknowledged() {
     };
     let c = client();
     let bases = std::sync::Mutex::new(servers.iter().map(|s| s.base.clone()).collect::<Vec<_>>());
-    let all = batches(21, 50, "broker");
+    let all = batches(21, 80, "broker");
+    // At batch 25 the broker goes away for 1.5 s while batches keep coming.
+    let mut restart = None;
     let ranges = feed(&c, &bases, &all, |i| {
         if i == 25 {
-            nats.lock().unwrap().restart();
+            let nats = std::sync::Arc::clone(&nats);
+            restart = Some(std::thread::spawn(move || {
+                nats.lock().unwrap().stop();
+                std::thread::sleep(Duration::from_millis(1500));
+                nats.lock().unwrap().spawn();
+            }));
         }
     })
     .await;
+    restart.expect("restarted").join().expect("restart");
     let total = tiled(&ranges, &all);
     let now = bases.lock().unwrap().clone();
     let summaries = converged(&c, &now, total).await;
