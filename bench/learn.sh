@@ -45,7 +45,7 @@ export LEARN_TOKEN="bench-token"
 start_server() {
   local name="$1" policies="$2" log="$work/server-$1.log" addr="" pid
   shift 2
-  NO_COLOR=1 RUST_LOG=warn "$bin" serve --addr 127.0.0.1:0 --policies "$policies" "$@" >"$log" 2>&1 &
+  NO_COLOR=1 RUST_LOG=warn,fechner::server=info "$bin" serve --addr 127.0.0.1:0 --policies "$policies" "$@" >"$log" 2>&1 &
   pid=$!
   server_pids+=("$pid")
   for _ in $(seq 1 1200); do
@@ -65,15 +65,17 @@ metric() {
   curl -sS "$1/metrics" | awk -v k="$2" '$1 == k { print $2 }'
 }
 
-# body LIBRARY_STATES_JSON N FILE: N random transitions over those states.
+# body MODEL_JSON N FILE: N random transitions of a gridworld (from its model document),
+# each from a cell that is not a reward cell (where every action is offered).
 body() {
   python3 - "$1" "$2" "$3" <<'PY'
 import json, random, sys
-summary = json.load(open(sys.argv[1])); n = int(sys.argv[2])
+grid = json.load(open(sys.argv[1]))["gridworld"]; n = int(sys.argv[2])
 random.seed(1)
-states = summary["states"]
-items = [{"s": random.randrange(states), "a": random.randrange(4), "r": 0.0,
-          "s2": random.randrange(states), "done": False} for _ in range(n)]
+free = [f"{r},{c}" for r, row in enumerate(grid["map"]) for c, ch in enumerate(row) if ch in ".S"]
+cells = [f"{r},{c}" for r, row in enumerate(grid["map"]) for c, ch in enumerate(row) if ch != "#"]
+items = [{"s": random.choice(free), "a": random.randrange(4), "r": 0.0,
+          "s2": random.choice(cells), "done": False} for _ in range(n)]
 json.dump({"transitions": items}, open(sys.argv[3], "w"))
 PY
 }
@@ -86,7 +88,7 @@ wrk_run() {  # NAME CONNECTIONS SCRIPT: wrk into $work/NAME.txt, prints requests
 
 # 1. Ingestion.
 start_server ingest "$work/none" "${learn_flags[@]}" --data-dir "$work/ingest" --publish-every 100000
-curl -sS "$base_ingest/v1/libraries/fig5" >"$work/fig5.json"
+curl -sS "$base_ingest/v1/libraries/fig5/model" >"$work/fig5.json"
 body "$work/fig5.json" "$BATCH" "$work/batch.json"
 export LEARN_BODY="$work/batch.json" FECHNER_LIBRARY=fig5
 echo "wrk: ingestion, $LEARN_CONNECTIONS connections, batches of $BATCH" >&2
@@ -100,7 +102,7 @@ mkdir -p "$work/big"
 echo "building open100 (10^4 states)" >&2
 "$bin" build "$repo/bench/open100.mdp.json" -o "$work/big/open100.json" --horizon 256 >/dev/null
 start_server big "$work/big" "${learn_flags[@]}" --data-dir "$work/bigdata" --publish-every "$BATCH"
-curl -sS "$base_big/v1/libraries/open100" >"$work/open100.json"
+curl -sS "$base_big/v1/libraries/open100/model" >"$work/open100.json"
 body "$work/open100.json" "$BATCH" "$work/big-batch.json"
 publish_times=()
 for i in $(seq 1 "$PUBLISHES"); do

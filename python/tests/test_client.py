@@ -43,7 +43,7 @@ def test_decide_default_k(client: fechner.Client) -> None:
     assert d.value == pytest.approx(2.6036292459840924, rel=1e-12)
     assert d.value == max(d.policy_values)
     assert d.value_of("A") == d.values[0].value
-    assert d.id is None and d.version is None
+    assert d.id is None and d.version == 0  # every decision carries its version; 0 as loaded
 
 
 @pytest.mark.parametrize(

@@ -8,11 +8,13 @@
 //! # Layout
 //!
 //! Handlers live in `routes` (one module per resource: health and documents,
-//! the web page, libraries, decide, episodes, rollout, admin, metrics) and
+//! the web page, libraries, decide, episodes, rollout, transitions, admin,
+//! metrics) and
 //! take only the shared pieces below, never one another:
 //!
 //! - `config`: [`Config`] and [`ServeArgs`], every default written once.
-//! - `state`: [`AppState`], what requests share, and the library lookup.
+//! - `state`: [`AppState`], what requests share, the library lookup, and the
+//!   swap of a new version learnt while serving ([`crate::learning`]).
 //! - `registry`: the libraries in service, loading a directory, swapping.
 //! - `decision`: the decision path (state, order and subset resolved; cached
 //!   weights; the decision over the source's rows; its JSON).

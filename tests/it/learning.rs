@@ -161,6 +161,8 @@ async fn transitions_are_checked_whole_and_versions_follow() {
             "4",
             "--reward-bound",
             "10",
+            "--learn-body-limit",
+            "2000",
         ],
     );
     let c = client();
@@ -248,6 +250,9 @@ async fn transitions_are_checked_whole_and_versions_follow() {
         "{}",
         r.1
     );
+    let big = json!({"transitions": [good, good, good], "pad": "x".repeat(3000)});
+    let r = post_batch(&c, base, "fig5", &big, None).await;
+    assert_eq!(r.map(|r| r.0), Some(413), "past --learn-body-limit");
     let r = post_batch(&c, base, "fig5", &json!({"transitions": []}), None)
         .await
         .expect("answer");
@@ -614,4 +619,56 @@ fn a_library_adapts_to_the_world_it_serves() {
             "{what}: the shipped model was already right, {before:?}"
         );
     }
+}
+
+/// A Laplace-only library learns its values by TD over its γ grid,
+/// off-policy, and states a precision that tightens with the counts, so
+/// that its `max_k` rises as evidence accrues: on the two-state library of
+/// the tests ("a" → "b", reward 1, then the end), the learnt values
+/// approach V_γ(a) = 1 for the policy that takes the action, and the other
+/// policy (stochastic, 0.75 on it) learns with weights π(a|s)/prob.
+#[test]
+fn a_laplace_library_learns_by_td_and_its_max_k_rises() {
+    use fechner::learning::estimate::{Base, Settings};
+    use fechner::learning::transition::Transition;
+    let lib = crate::support::laplace_library();
+    let base = Base::new(
+        std::sync::Arc::new(lib),
+        Settings {
+            prior_weight: 0.0,
+            pool_weight: 0.0,
+        },
+    )
+    .expect("a Laplace-only library learns");
+    assert!(base.derivations().is_none());
+    let mut estimate = base.fresh();
+    let step = Transition {
+        s: 0,
+        a: 1,
+        r: 1.0,
+        s2: 1,
+        done: true,
+        prob: Some(0.5),
+    };
+    let mut max_k = Vec::new();
+    let mut precision = Vec::new();
+    let mut fed = 0u64;
+    for n in [100u64, 10_000, 1_000_000, 40_000_000] {
+        while fed < n {
+            base.apply(&mut estimate, &step);
+            fed += 1;
+        }
+        let learnt = base.publish(&estimate).expect("publish");
+        max_k.push(learnt.max_k());
+        precision.push(learnt.precision().expect("stated"));
+        for p in 0..2 {
+            for v in learnt.samples(0, p).to_vec() {
+                assert!((v - 1.0).abs() < 1e-9, "V(a) = {v} for policy {p}");
+            }
+        }
+    }
+    eprintln!("precision {precision:?}, max_k {max_k:?}");
+    assert!(precision.windows(2).all(|w| w[1] < w[0]), "{precision:?}");
+    assert!(max_k.windows(2).all(|w| w[1] >= w[0]), "{max_k:?}");
+    assert!(max_k[3] > max_k[0], "max_k did not rise: {max_k:?}");
 }
