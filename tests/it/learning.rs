@@ -672,3 +672,76 @@ fn a_laplace_library_learns_by_td_and_its_max_k_rises() {
     assert!(max_k.windows(2).all(|w| w[1] >= w[0]), "{max_k:?}");
     assert!(max_k[3] > max_k[0], "max_k did not rise: {max_k:?}");
 }
+
+/// `fechner learn --library` runs the server's estimators offline: the
+/// library it writes from a log of transitions decides as the server does
+/// at the version made from the same transitions (version aside).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn offline_and_online_learning_agree() {
+    let data = tempfile::tempdir().expect("tempdir");
+    let server = learning_server(data.path(), &["--publish-every", "300"]);
+    let c = client();
+    let batch = random_batch(&mut SplitMix64::new(5), 300);
+    let (status, _) = post_batch(&c, &server.base, "fig5", &batch, None)
+        .await
+        .expect("answer");
+    assert_eq!(status, 200);
+    wait_applied(&c, &server.base, "fig5", 300, 300).await;
+    let log = data.path().join("log.jsonl");
+    let lines: Vec<String> = batch["transitions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(Value::to_string)
+        .collect();
+    std::fs::write(&log, lines.join("\n")).expect("write");
+    let out = data.path().join("learnt.json");
+    let lib = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("policies/fig5.json");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_fechner"))
+        .arg("learn")
+        .arg("--library")
+        .arg(&lib)
+        .arg("--transitions")
+        .arg(&log)
+        .arg("-o")
+        .arg(&out)
+        .status()
+        .expect("fechner learn");
+    assert!(status.success());
+    for state in ["0,0", "3,4", "10,3"] {
+        for (discount, k) in [
+            (json!({"kind": "horizon", "steps": 20}), "exact"),
+            (json!({"kind": "hyperbolic", "rate": 0.1}), "10"),
+        ] {
+            let offline = std::process::Command::new(env!("CARGO_BIN_EXE_fechner"))
+                .arg("decide")
+                .arg(&out)
+                .arg(state)
+                .arg("--discount")
+                .arg(discount.to_string())
+                .arg("--k")
+                .arg(k)
+                .output()
+                .expect("fechner decide");
+            let mut offline: Value = serde_json::from_slice(&offline.stdout).expect("JSON");
+            let k: Value = if k == "exact" {
+                json!("exact")
+            } else {
+                json!(10)
+            };
+            let mut online: Value = c
+                .post(format!("{}/v1/libraries/fig5/decide", server.base))
+                .json(&json!({"state": state, "discount": discount, "k": k}))
+                .send()
+                .await
+                .expect("decide")
+                .json()
+                .await
+                .expect("JSON");
+            assert_eq!(online["version"], 1);
+            offline.as_object_mut().unwrap().remove("version");
+            online.as_object_mut().unwrap().remove("version");
+            assert_eq!(offline, online, "{state} {discount} {k}");
+        }
+    }
+}
