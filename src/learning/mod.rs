@@ -122,7 +122,9 @@ pub struct Learner {
     base: Arc<Base>,
     stats: Arc<Stats>,
     log: Log,
+    #[cfg_attr(not(feature = "nats"), allow(dead_code))]
     ranges: Arc<Mutex<BTreeMap<u64, Appended>>>,
+    #[cfg_attr(not(feature = "nats"), allow(dead_code))]
     applied_position: tokio::sync::watch::Receiver<u64>,
     marker_pending: AtomicBool,
 }
@@ -439,6 +441,10 @@ fn start_learner(
     let snap = snapshot::read(&settings.data_dir, &name, base.fingerprint());
     let (mut applier, mut job) = Applier::start(Arc::clone(&base), cadence, snap);
     let stats = Arc::new(Stats::default());
+    // The interval of --publish-interval counts from the start.
+    if let Ok(mut at) = stats.last_publish_at.lock() {
+        *at = Some(Instant::now());
+    }
     let (feed_tx, feed_rx) = mpsc::channel::<(u64, Entry)>();
     let started = Instant::now();
     let from = applier.resume_position();

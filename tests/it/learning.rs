@@ -745,3 +745,60 @@ async fn offline_and_online_learning_agree() {
         }
     }
 }
+
+/// `--publish-interval`: transitions that wait that long are published at a
+/// marker the server writes into the log (so that replicas of one log
+/// publish at the same point), and an episode keeps the version it started
+/// with while new versions come.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn versions_by_time_and_episodes_keep_theirs() {
+    let data = tempfile::tempdir().expect("tempdir");
+    let server = Serve::builtin()
+        .args(["--learn", "--learn-token", TOKEN, "--data-dir"])
+        .args([data.path().as_os_str()])
+        .args(["--publish-every", "0", "--publish-interval", "1"])
+        .start();
+    let c = client();
+    let base = &server.base;
+    let episode: Value = c
+        .post(format!("{base}/v1/libraries/fig5/episodes"))
+        .json(&json!({"state": "0,0", "discount": {"kind": "horizon", "steps": 30}}))
+        .send()
+        .await
+        .expect("episode")
+        .json()
+        .await
+        .expect("JSON");
+    assert_eq!(episode["decision"]["version"], 0);
+    let batch = random_batch(&mut SplitMix64::new(9), 50);
+    let (status, _) = post_batch(&c, base, "fig5", &batch, None)
+        .await
+        .expect("answer");
+    assert_eq!(status, 200);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let s = summary(&c, base, "fig5").await;
+        if s["version"] == 1 {
+            assert_eq!(s["learning"]["version_sequence"], 50, "{s}");
+            break;
+        }
+        assert!(Instant::now() < deadline, "no version by time: {s}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let id = episode["episode"].as_str().unwrap();
+    let step: Value = c
+        .post(format!("{base}/v1/episodes/{id}/step"))
+        .json(&json!({"state": "0,1"}))
+        .send()
+        .await
+        .expect("step")
+        .json()
+        .await
+        .expect("JSON");
+    assert_eq!(
+        step["decision"]["version"], 0,
+        "the episode changed version"
+    );
+    let d = decisions(&c, base, "fig5").await;
+    assert!(d[0].contains("\"version\":1"), "{}", d[0]);
+}
