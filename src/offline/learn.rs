@@ -18,6 +18,7 @@
 //! heuristic `1/√(fewest effective updates of a state the policy acts in)`,
 //! which sets its max_k.
 
+use crate::learning::td::{stated_precision, TdGrid, MAX_PRECISION};
 use crate::library::{Library, Numbers, Parts, MAX_HORIZON};
 use crate::maths::discount::{Order, PostK};
 use crate::maths::evaluate::default_gammas;
@@ -104,13 +105,12 @@ pub struct Transition {
     pub done: bool,
 }
 
-/// The TD(0) learner of one policy over a γ grid.
+/// The TD(0) learner of one policy over a γ grid: the estimator of learning
+/// while serving ([`TdGrid`]), from zero values with no prior weight.
 struct Learner<'a> {
     gammas: &'a [f64],
-    /// `v[s · m + j]`.
-    v: Vec<f64>,
-    /// Updates of each state (those of weight 0 included).
-    visits: Vec<u64>,
+    /// The shared TD(0) estimate over the grid (`serve --learn` uses it too).
+    td: TdGrid,
     /// Σρ and Σρ² of each state's updates.
     weight: Vec<(f64, f64)>,
 }
@@ -119,31 +119,21 @@ impl<'a> Learner<'a> {
     fn new(gammas: &'a [f64], n: usize) -> Self {
         Learner {
             gammas,
-            v: vec![0.0; n * gammas.len()],
-            visits: vec![0; n],
+            td: TdGrid::zeros(n, gammas.len()),
             weight: vec![(0.0, 0.0); n],
         }
     }
 
     /// One update, weighted by the importance ratio `rho` (1 on-policy; 0
-    /// teaches nothing but counts as a visit of `t.s`).
+    /// teaches nothing but counts as a visit of `t.s`). The step is capped
+    /// at 1: α·ρ > 1 only in a state's first few updates (while n^0.7 < ρ),
+    /// so the cap changes nothing in the limit.
     fn update(&mut self, t: Transition, rho: f64) {
-        let m = self.gammas.len();
-        self.visits[t.s] += 1;
         let w = &mut self.weight[t.s];
         w.0 += rho;
         w.1 += rho * rho;
-        if rho == 0.0 {
-            return;
-        }
-        // No step beyond the target: α·ρ > 1 only in a state's first few
-        // updates (while n^0.7 < ρ), so the cap changes nothing in the limit.
-        let step = ((self.visits[t.s] as f64).powf(-0.7) * rho).min(1.0);
-        for (j, &g) in self.gammas.iter().enumerate() {
-            let next = if t.done { 0.0 } else { self.v[t.s2 * m + j] };
-            let x = &mut self.v[t.s * m + j];
-            *x += step * (t.r + g * next - *x);
-        }
+        self.td
+            .update(self.gammas, t.s, t.r, t.s2, !t.done, 0.0, rho);
     }
 
     /// The effective number of updates of `s`, (Σρ)²/Σρ²: the number of
@@ -208,7 +198,7 @@ pub fn learn_from_mdp(doc: &Value, name: &str, opts: &LearnOptions) -> Result<Li
         if let Some(f) = learner.fewest(policy) {
             fewest = Some(fewest.map_or(f, |g: f64| g.min(f)));
         }
-        values.extend_from_slice(&learner.v);
+        values.extend_from_slice(&learner.td.v);
     }
     finish(doc, name, &mdp, policies, gammas, values, fewest, opts)
 }
@@ -481,7 +471,7 @@ pub fn learn_from_transitions(
     let fewest = learner.fewest(pi);
     let m = gammas.len();
     let mut values = vec![0.0; policies.len() * n * m];
-    values[target * n * m..(target + 1) * n * m].copy_from_slice(&learner.v);
+    values[target * n * m..(target + 1) * n * m].copy_from_slice(&learner.td.v);
     finish(doc, name, &mdp, policies, gammas, values, fewest, opts)
 }
 
@@ -544,8 +534,8 @@ fn finish(
     let name = if mdp.name.is_empty() { name } else { &mdp.name };
     // An effective count is 0 (nothing learnt) or at least 1.
     let precision = match fewest {
-        Some(f) if f >= 1.0 => (1.0 / f.sqrt()).clamp(1e-9, 0.5),
-        _ => 0.5,
+        Some(f) if f >= 1.0 => stated_precision(f),
+        _ => MAX_PRECISION,
     };
     let lib = Library::from_parts(Parts {
         name: name.to_string(),

@@ -8,11 +8,13 @@
 //! # Layout
 //!
 //! Handlers live in `routes` (one module per resource: health and documents,
-//! the web page, libraries, decide, episodes, rollout, admin, metrics) and
+//! the web page, libraries, decide, episodes, rollout, transitions, admin,
+//! metrics) and
 //! take only the shared pieces below, never one another:
 //!
 //! - `config`: [`Config`] and [`ServeArgs`], every default written once.
-//! - `state`: [`AppState`], what requests share, and the library lookup.
+//! - `state`: [`AppState`], what requests share, the library lookup, and the
+//!   swap of a new version learnt while serving ([`crate::learning`]).
 //! - `registry`: the libraries in service, loading a directory, swapping.
 //! - `decision`: the decision path (state, order and subset resolved; cached
 //!   weights; the decision over the source's rows; its JSON).
@@ -25,11 +27,13 @@
 //!   counters, the log line); `request_log`: the buffered per-request line;
 //!   `permits`: the concurrency limit.
 //! - `app`: the router of every route and its layers, and [`run`].
+//! - `bearer`: bearer tokens, compared in constant time.
 //! - `error`: the one error type, [`ApiError`]. `extract`: extractors that
 //!   answer in it; `shape`: serde's shape errors in the service's words. `ids`: unguessable ids. `startup`: `fechner serve`.
 
 mod app;
 mod batch;
+mod bearer;
 mod cache;
 mod cancel;
 mod config;
@@ -51,10 +55,10 @@ mod state;
 
 pub use app::{app, run};
 pub use batch::MAX_BATCH_ITEMS;
-pub use config::{Config, LogFormat, ServeArgs, DEFAULT_MAX_CONCURRENT_REQUESTS};
+pub use config::{Config, LearnConfig, LogFormat, ServeArgs};
 pub use decision::DecideRequest;
 pub use error::ApiError;
 pub use registry::{load_directory, LoadedLibrary, Registry, MDP_SOURCE_SUFFIX, REFERENCE_ID};
 pub use request_log::REQUEST_LOG_TARGET;
 pub use startup::serve_command;
-pub use state::AppState;
+pub use state::{AppState, WeakAppState};
