@@ -42,6 +42,8 @@ tags:
     description: The policy libraries being served.
   - name: decisions
     description: One decision, or many, for a state and a discount spec.
+  - name: heads
+    description: Value heads sent inline (no library needed) - the coefficients, and decisions among rows of heads.
   - name: episodes
     description: Server-side episodes that shift the spec with time (Algorithm 1).
   - name: rollouts
@@ -211,7 +213,7 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/LibrarySummary'
+                $ref: '#/components/schemas/AnyLibrarySummary'
               example:
                 id: fig5
                 name: fig5
@@ -287,7 +289,7 @@ paths:
         content:
           application/json:
             schema:
-              $ref: '#/components/schemas/DecideRequest'
+              $ref: '#/components/schemas/AnyDecideRequest'
             examples:
               horizon:
                 summary: Rewards within 20 steps, the library's default k
@@ -321,7 +323,7 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/Decision'
+                $ref: '#/components/schemas/AnyDecision'
               example:
                 state: '0,0'
                 policy: B
@@ -460,6 +462,49 @@ paths:
         '503':
           $ref: '#/components/responses/Unavailable'
 
+    post:
+      tags: [libraries]
+      operationId: timelineAtObservation
+      summary: A row's timeline at an observation (model libraries)
+      description: |
+        On a model library: the Post-k timeline g̃_k(τ*) of one row (`policy`, a policy or, for
+        Q-heads, an action) at τ*_i = H^(i/(N−1)), i = 0..N−1, from the network's heads at
+        `observation` (reference §2.8's fit of Φ_k). A tabular library refuses it (422): its
+        timelines are read at a state, with `GET`.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/ObservationTimelineRequest'
+            example:
+              observation: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
+              policy: p0
+              k: 3
+              points: 16
+      responses:
+        '200':
+          description: The timeline.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ObservationTimeline'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
   /v1/libraries/{id}/episodes:
     parameters:
       - $ref: '#/components/parameters/LibraryId'
@@ -477,7 +522,7 @@ paths:
         content:
           application/json:
             schema:
-              $ref: '#/components/schemas/EpisodeCreateRequest'
+              $ref: '#/components/schemas/AnyEpisodeCreateRequest'
             example:
               state: '0,0'
               discount: {kind: horizon, steps: 20}
@@ -534,7 +579,7 @@ paths:
         content:
           application/json:
             schema:
-              $ref: '#/components/schemas/EpisodeStepRequest'
+              $ref: '#/components/schemas/AnyEpisodeStepRequest'
             example: {state: '0,1'}
       responses:
         '200':
@@ -627,6 +672,151 @@ paths:
           $ref: '#/components/responses/BadRequest'
         '404':
           $ref: '#/components/responses/NotFound'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
+  /v1/weights:
+    parameters:
+      - $ref: '#/components/parameters/RequestIdHeader'
+    post:
+      tags: [heads]
+      operationId: weights
+      summary: Coefficients for value heads on a γ grid
+      description: |
+        Coefficients `c` (one per discount factor of `gammas`) such that, for any timeline g
+        over τ = 1..H and value heads `V_j = Σ_t γ_j^t r_t` (the ordinary convention) known to
+        a relative precision ε (`|V̂_j − V_j| ≤ ε·Σ_τ |g(τ)|`), `Σ_j c_j V̂_j` is the Post-k
+        value of the spec, `Σ_τ F_k(τ) g(τ)`, to within `error_bound · Σ_τ |g(τ)|`. An agent
+        applies `c` to its own heads, batched, on its own device. `k` defaults to the largest
+        order the grid and precision support (`max_k`), up to 10; `horizon` H to 1024 (the
+        Laplace-only library default). The grid's factorisation is computed once per
+        (grid, precision, H) and kept in a bounded cache; the coefficients once per spec and k.
+      requestBody:
+        required: true
+        description: At most 1 MiB.
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/WeightsRequest'
+            example:
+              gammas: [0.5, 0.7, 0.8, 0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999]
+              discount: {kind: horizon, steps: 20}
+              precision: 0.001
+      responses:
+        '200':
+          description: The coefficients.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Weights'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
+  /v1/decide:
+    parameters:
+      - $ref: '#/components/parameters/RequestIdHeader'
+    post:
+      tags: [heads]
+      operationId: decideHeads
+      summary: One decision among rows of value heads sent inline
+      description: |
+        `values` holds one row of heads per policy or per action (Q-heads), in the `V_γ`
+        convention on `gammas`; the answer is the row of largest value under the spec (the
+        coefficients of `POST /v1/weights` applied to each row), its name, every row's value,
+        k and the `error_bound` of each value (as for `POST /v1/weights`). Rows are named by
+        `names`, else `"0"`, `"1"`, …. Ties as for libraries.
+      requestBody:
+        required: true
+        description: At most 1 MiB.
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/HeadsDecideRequest'
+            example:
+              gammas: [0.5, 0.7, 0.8, 0.9, 0.95, 0.97, 0.98, 0.99, 0.995, 0.999]
+              discount: {kind: horizon, steps: 20}
+              precision: 0.001
+              values:
+                - [0.25, 0.49, 0.64, 0.81, 0.9025, 0.9409, 0.9604, 0.9801, 0.990025, 0.998001]
+                - [0.0, 0.0, 0.004, 0.1, 0.3, 0.43, 0.5, 0.62, 0.69, 0.76]
+              names: [near, far]
+      responses:
+        '200':
+          description: The decision.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HeadsDecision'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '413':
+          $ref: '#/components/responses/PayloadTooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '422':
+          $ref: '#/components/responses/Unprocessable'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+
+  /v1/decide/batch:
+    parameters:
+      - $ref: '#/components/parameters/RequestIdHeader'
+    post:
+      tags: [heads]
+      operationId: decideHeadsBatch
+      summary: Many decisions on one grid and spec
+      description: |
+        One grid and spec, many value matrices (an agent acting in many environments at
+        once): one result per matrix of `values`, in order, a decision as `POST /v1/decide`
+        gives for it or `{"error": problem}` for a matrix that fails (a row of the wrong
+        length, a number that is not finite, as many `names` as rows but not here). The batch
+        as a whole fails (422) for a bad grid, spec, k or precision, or more than 10 000
+        matrices.
+      requestBody:
+        required: true
+        description: At most 16 MiB and 10 000 matrices.
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/HeadsBatchRequest'
+      responses:
+        '200':
+          description: The results, in the order of `values`.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HeadsBatchResponse'
+        '400':
+          $ref: '#/components/responses/BadRequest'
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
         '413':
@@ -1112,6 +1302,13 @@ components:
           description: Every policy's value, in library order (only the subset, if one was given).
           items:
             $ref: '#/components/schemas/PolicyValue'
+        error_bound:
+          description: |
+            Laplace-only libraries only: their values come from samples alone, and this is
+            how far each may be off (the ErrorBound schema); a library with exact timelines
+            carries none.
+          type: number
+          minimum: 0
         id:
           description: The request's `id`, when it had one.
 
@@ -1123,7 +1320,7 @@ components:
           type: array
           maxItems: 10000
           items:
-            $ref: '#/components/schemas/DecideRequest'
+            $ref: '#/components/schemas/AnyDecideRequest'
 
     BatchError:
       type: object
@@ -1146,7 +1343,394 @@ components:
           items:
             oneOf:
               - $ref: '#/components/schemas/Decision'
+              - $ref: '#/components/schemas/HeadsDecision'
               - $ref: '#/components/schemas/BatchError'
+
+    Gammas:
+      description: A γ grid, 8 to 512 factors strictly increasing in (0, 1) (any spacing).
+      type: array
+      minItems: 8
+      maxItems: 512
+      items:
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+
+    Precision:
+      description: |
+        The relative precision ε of the heads: `|V̂_j − V_j| ≤ ε·Σ_τ |g(τ)|`. Required: the
+        error bound, the regularization of the fit and `max_k` depend on it, and heads
+        estimated by a network are nowhere near exact (1e-3 is typical), so no default could
+        be right.
+      type: number
+      exclusiveMinimum: 0
+      exclusiveMaximum: 1
+
+    HeadsK:
+      description: |
+        The Post order: an integer from 1 to the grid's `max_k`; default the largest order the
+        grid and precision support, up to 10: `min(max_k, 10)`. `"exact"` is refused (heads
+        are Laplace samples).
+      type: integer
+      minimum: 1
+      maximum: 1000
+
+    InlineHorizon:
+      description: H, the timeline range the fit covers (τ = 1..H); default 1024, the Laplace-only library default.
+      type: integer
+      minimum: 1
+      maximum: 65536
+      default: 1024
+
+    ErrorBound:
+      description: |
+        b ≥ 0: for any timeline g over τ = 1..H and samples good to the stated precision ε
+        (`|V̂_j − V_j| ≤ ε·Σ_τ |g(τ)|`), `|Σ_j c_j V̂_j − Σ_τ F_k(τ) g(τ)| ≤ b · Σ_τ |g(τ)|`.
+        It is `max_{τ=1..H} |Σ_j c_j γ_j^(τ−1) − F_k(τ)| + ε·Σ_j |c_j|` (reference §2.8):
+        the fit's residual at every τ plus the noise gain. Every answer from samples alone
+        (heads inline, a Laplace-only library, a model library) carries it; answers from
+        exact timelines carry none.
+      type: number
+      minimum: 0
+
+    WeightsRequest:
+      type: object
+      required: [gammas, discount, precision]
+      properties:
+        gammas:
+          $ref: '#/components/schemas/Gammas'
+        discount:
+          $ref: '#/components/schemas/Discount'
+        precision:
+          $ref: '#/components/schemas/Precision'
+        k:
+          $ref: '#/components/schemas/HeadsK'
+        horizon:
+          $ref: '#/components/schemas/InlineHorizon'
+
+    Weights:
+      type: object
+      required: [coefficients, k, max_k, error_bound]
+      additionalProperties: false
+      properties:
+        coefficients:
+          description: '`c`, one per factor of `gammas`, in grid order: a value is `Σ_j c_j V_j`.'
+          type: array
+          minItems: 8
+          maxItems: 512
+          items:
+            type: number
+        k:
+          type: integer
+          minimum: 1
+          maximum: 1000
+          description: The order used.
+        max_k:
+          type: integer
+          minimum: 1
+          maximum: 1000
+          description: |
+            The largest k the grid answers at this precision: the error bound stays below
+            5e-3 for every horizon spec T = 1, 1.25, 1.25², … ≤ H (as a Laplace-only library's
+            `max_k`); at least 1.
+        error_bound:
+          $ref: '#/components/schemas/ErrorBound'
+
+    ValueRow:
+      description: One row of heads, V_γj for every factor of `gammas`, in the ordinary convention V_γ = Σ_t γ^t r_t.
+      type: array
+      minItems: 8
+      maxItems: 512
+      items:
+        type: number
+
+    ValueMatrix:
+      description: One row of heads per policy or action.
+      type: array
+      minItems: 1
+      items:
+        $ref: '#/components/schemas/ValueRow'
+
+    HeadsDecideRequest:
+      type: object
+      required: [gammas, discount, precision, values]
+      properties:
+        gammas:
+          $ref: '#/components/schemas/Gammas'
+        discount:
+          $ref: '#/components/schemas/Discount'
+        precision:
+          $ref: '#/components/schemas/Precision'
+        k:
+          $ref: '#/components/schemas/HeadsK'
+        horizon:
+          $ref: '#/components/schemas/InlineHorizon'
+        values:
+          $ref: '#/components/schemas/ValueMatrix'
+        names:
+          description: One name per row (default `"0"`, `"1"`, …).
+          type: array
+          minItems: 1
+          items:
+            type: string
+        id:
+          description: Any JSON value, echoed in the decision (as for a library's decide).
+
+    HeadsBatchRequest:
+      type: object
+      required: [gammas, discount, precision, values]
+      properties:
+        gammas:
+          $ref: '#/components/schemas/Gammas'
+        discount:
+          $ref: '#/components/schemas/Discount'
+        precision:
+          $ref: '#/components/schemas/Precision'
+        k:
+          $ref: '#/components/schemas/HeadsK'
+        horizon:
+          $ref: '#/components/schemas/InlineHorizon'
+        values:
+          description: The value matrices, one per decision.
+          type: array
+          maxItems: 10000
+          items:
+            $ref: '#/components/schemas/ValueMatrix'
+        names:
+          description: One name per row, for every matrix (default `"0"`, `"1"`, …).
+          type: array
+          minItems: 1
+          items:
+            type: string
+
+    HeadsDecision:
+      description: |
+        A decision among rows of heads that are not read at a state: heads sent inline, or a
+        model library's network output for an observation. As a library's decision, with the
+        chosen row's `index` in place of `state`, and the `error_bound` of every value.
+      type: object
+      required: [index, policy, action, value, k, values, error_bound]
+      additionalProperties: false
+      properties:
+        index:
+          type: [integer, 'null']
+          minimum: 0
+          description: The chosen row (its position in `values`); null where no row acts.
+        policy:
+          type: [string, 'null']
+          description: |
+            The chosen row's name: a `names` entry (inline), a policy (a model library with
+            `heads: policies`) or an action (`heads: actions`, Q-heads).
+        action:
+          type: [string, 'null']
+          description: |
+            The chosen row's action: for Q-heads the row's own action, for policy heads the
+            network's `actions` output where it has one; null where none is known (heads sent
+            inline).
+        value:
+          type: [number, 'null']
+          description: The chosen row's value.
+        k:
+          $ref: '#/components/schemas/K'
+        values:
+          type: array
+          description: Every row's value, in row order (only the subset, if one was given).
+          items:
+            $ref: '#/components/schemas/PolicyValue'
+        error_bound:
+          $ref: '#/components/schemas/ErrorBound'
+        id:
+          description: The request's `id`, when it had one.
+
+    HeadsBatchResponse:
+      type: object
+      required: [results]
+      additionalProperties: false
+      properties:
+        results:
+          type: array
+          maxItems: 10000
+          items:
+            oneOf:
+              - $ref: '#/components/schemas/HeadsDecision'
+              - $ref: '#/components/schemas/BatchError'
+
+    Observation:
+      description: |
+        An observation of a model library: `observation_size` finite numbers, each within the
+        range of f32 (the network's input type). The wrong length, a number that is not finite
+        (`1e999`) or beyond f32, or anything that is not a number is a 422 naming the index.
+      type: array
+      minItems: 1
+      items:
+        type: number
+
+    ObservationDecideRequest:
+      description: A decide request on a model library (`observation` in place of `state`).
+      type: object
+      required: [observation, discount]
+      properties:
+        observation:
+          $ref: '#/components/schemas/Observation'
+        discount:
+          $ref: '#/components/schemas/Discount'
+        k:
+          $ref: '#/components/schemas/HeadsK'
+        policies:
+          description: Decide among these rows only (policies, or actions for Q-heads).
+          type: array
+          minItems: 1
+          items:
+            type: string
+            minLength: 1
+        id:
+          description: Any JSON value, echoed in the decision.
+
+    AnyDecideRequest:
+      description: |
+        `state` for a tabular library, `observation` for a model library; each refuses the
+        other with a 422 that says which it takes.
+      oneOf:
+        - $ref: '#/components/schemas/DecideRequest'
+        - $ref: '#/components/schemas/ObservationDecideRequest'
+
+    AnyDecision:
+      description: A tabular library's decision (at a state), or a model library's (at an observation).
+      oneOf:
+        - $ref: '#/components/schemas/Decision'
+        - $ref: '#/components/schemas/HeadsDecision'
+
+    ObservationEpisodeCreateRequest:
+      type: object
+      required: [observation, discount]
+      properties:
+        observation:
+          $ref: '#/components/schemas/Observation'
+        discount:
+          $ref: '#/components/schemas/Discount'
+        k:
+          $ref: '#/components/schemas/HeadsK'
+
+    AnyEpisodeCreateRequest:
+      oneOf:
+        - $ref: '#/components/schemas/EpisodeCreateRequest'
+        - $ref: '#/components/schemas/ObservationEpisodeCreateRequest'
+
+    ObservationEpisodeStepRequest:
+      type: object
+      required: [observation]
+      properties:
+        observation:
+          $ref: '#/components/schemas/Observation'
+
+    AnyEpisodeStepRequest:
+      description: The new state (tabular library) or observation (model library).
+      oneOf:
+        - $ref: '#/components/schemas/EpisodeStepRequest'
+        - $ref: '#/components/schemas/ObservationEpisodeStepRequest'
+
+    ObservationTimelineRequest:
+      type: object
+      required: [observation, policy]
+      properties:
+        observation:
+          $ref: '#/components/schemas/Observation'
+        policy:
+          type: string
+          minLength: 1
+          description: A row's name (a policy; an action for Q-heads).
+        k:
+          $ref: '#/components/schemas/HeadsK'
+        points:
+          type: integer
+          minimum: 2
+          maximum: 4096
+          default: 64
+
+    ObservationTimeline:
+      type: object
+      required: [policy, k, tau, g]
+      additionalProperties: false
+      properties:
+        policy:
+          type: string
+        k:
+          $ref: '#/components/schemas/K'
+        tau:
+          type: array
+          minItems: 2
+          items:
+            type: number
+            exclusiveMinimum: 0
+          description: τ*, increasing from 1 to H.
+        g:
+          type: array
+          minItems: 2
+          items:
+            type: number
+          description: The Post-k timeline at each `tau`.
+
+    ModelLibrarySummary:
+      type: object
+      required: [id, name, observation_size, heads, policies, actions, gammas, horizon, precision, timeline_source, has_model, default_k, max_k]
+      additionalProperties: false
+      properties:
+        id:
+          type: string
+          minLength: 1
+          description: The library's id (its manifest's file stem).
+        name:
+          type: string
+        observation_size:
+          type: integer
+          minimum: 1
+          description: d, the length of an observation.
+        heads:
+          enum: [policies, actions]
+          description: '`policies`: one row of heads per policy; `actions`: one row per action (Q-heads).'
+        policies:
+          type: array
+          minItems: 1
+          items:
+            type: string
+          description: The rows' names, in row order (policies, or actions for Q-heads).
+        actions:
+          type: array
+          items:
+            type: string
+          description: Action names (those of the network's actions output, or the rows for Q-heads).
+        gammas:
+          type: integer
+          minimum: 8
+          maximum: 512
+          description: Number of heads per row (discount factors).
+        horizon:
+          type: integer
+          minimum: 1
+        precision:
+          type: number
+          exclusiveMinimum: 0
+          exclusiveMaximum: 1
+          description: The stated relative precision ε of the heads.
+        timeline_source:
+          const: network
+          description: Values and timelines come from the network's heads through the fit of reference §2.8.
+        has_model:
+          const: false
+          description: A model library has no MDP (no rollouts).
+        default_k:
+          type: integer
+          minimum: 1
+          maximum: 1000
+        max_k:
+          type: integer
+          minimum: 1
+          maximum: 1000
+
+    AnyLibrarySummary:
+      oneOf:
+        - $ref: '#/components/schemas/LibrarySummary'
+        - $ref: '#/components/schemas/ModelLibrarySummary'
 
     Model:
       type: object
@@ -1212,7 +1796,7 @@ components:
         libraries:
           type: array
           items:
-            $ref: '#/components/schemas/LibrarySummary'
+            $ref: '#/components/schemas/AnyLibrarySummary'
 
     Timeline:
       type: object
@@ -1263,7 +1847,7 @@ components:
           minimum: 0
           description: The step the decision is for.
         decision:
-          $ref: '#/components/schemas/Decision'
+          $ref: '#/components/schemas/AnyDecision'
 
     EpisodeCreateResponse:
       allOf:

@@ -20,6 +20,8 @@
 //!   read, validate, write; the in-memory [`library::Library`].
 //! - [`decision`]: choosing among candidate rows (whatever source they come
 //!   from) under a spec, and the decision JSON.
+//! - [`model`]: model libraries (`fechner.model/v1`): a network over
+//!   observations with one value head per γ, run with tract.
 //! - [`offline`]: making libraries and studying them: `fechner build`,
 //!   `fechner learn`, `fechner fidelity`.
 //! - [`figures`]: the paper's figures recomputed and drawn as SVG (`fechner figures`).
@@ -30,5 +32,6 @@ pub mod decision;
 pub mod figures;
 pub mod library;
 pub mod maths;
+pub mod model;
 pub mod offline;
 pub mod server;

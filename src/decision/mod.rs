@@ -29,9 +29,11 @@
 //! # Ok::<(), fechner::maths::InputError>(())
 //! ```
 
+mod heads;
 mod jsontext;
 mod view;
 
+pub use heads::Heads;
 pub(crate) use jsontext::{compact_json, nesting_depth};
 pub use view::{write_f64, write_str, write_u64, DecisionView, KJson};
 
@@ -51,6 +53,10 @@ pub struct Decision {
     pub chosen: Option<usize>,
     /// `(candidate index, value)` in source order (only the subset, if given).
     pub values: Vec<(usize, f64)>,
+    /// For values from Laplace samples alone (a Laplace-only library, heads
+    /// sent inline, a network): `b` with `|value − Σ_τ F_k(τ) g(τ)| ≤ b·Σ_τ|g(τ)|`
+    /// ([`crate::maths::heads`]); `None` for exact timelines.
+    pub error_bound: Option<f64>,
 }
 
 impl Decision {
@@ -60,6 +66,7 @@ impl Decision {
             k,
             chosen: None,
             values: Vec::with_capacity(candidates),
+            error_bound: None,
         }
     }
 
@@ -123,6 +130,12 @@ pub trait Describe {
     fn action(&self, i: usize) -> Option<&Action>;
     /// The name of action `a`.
     fn action_name(&self, a: usize) -> Option<&str>;
+    /// Whether the candidates are read at a subject the JSON names
+    /// (`"state"`). Sources without one (heads sent inline, a network's
+    /// output for an observation) write the chosen row's `"index"` instead.
+    fn has_subject(&self) -> bool {
+        true
+    }
 }
 
 /// A tabular library at one state: its policies' rows and actions there.

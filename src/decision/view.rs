@@ -57,8 +57,16 @@ impl<D: Describe> DecisionView<'_, D> {
                 .and_then(Action::most_probable)
                 .and_then(|a| about.action_name(a))
         };
-        out.extend_from_slice(b"{\"state\":");
-        write_str(out, about.subject());
+        if about.has_subject() {
+            out.extend_from_slice(b"{\"state\":");
+            write_str(out, about.subject());
+        } else {
+            out.extend_from_slice(b"{\"index\":");
+            match chosen {
+                Some(p) => write_u64(out, p as u64),
+                None => out.extend_from_slice(b"null"),
+            }
+        }
         out.extend_from_slice(b",\"policy\":");
         write_opt_str(out, chosen.map(|p| about.name(p)));
         out.extend_from_slice(b",\"action\":");
@@ -99,6 +107,10 @@ impl<D: Describe> DecisionView<'_, D> {
             out.push(b'}');
         }
         out.push(b']');
+        if let Some(b) = d.error_bound {
+            out.extend_from_slice(b",\"error_bound\":");
+            write_f64(out, b);
+        }
         if let Some(id) = self.id {
             out.extend_from_slice(b",\"id\":");
             out.extend_from_slice(compact_json(id.get()).as_bytes());

@@ -16,7 +16,8 @@ pub use numbers::Numbers;
 pub use safetensors::F32_PRECISION;
 
 use crate::maths::discount::{Discount, Order, PostK, MAX_K};
-use crate::maths::inversion::{Inverter, DEFAULT_FIT};
+use crate::maths::heads::Grid;
+use crate::maths::inversion::{Inverter, DEFAULT_PRECISION};
 use crate::maths::mdp::{Mdp, PROBABILITY_SUM_TOLERANCE};
 use crate::maths::policy::{Action, Policy};
 use crate::maths::rows::Row;
@@ -111,26 +112,18 @@ pub struct Library {
     laplace: Option<Arc<Laplace>>,
 }
 
-/// What a Laplace-only library answers from.
-#[derive(Debug, Clone, PartialEq)]
-struct Laplace {
-    inverter: Inverter,
-    max_k: u32,
-}
+/// What a Laplace-only library answers from: its grid's inversion and max_k,
+/// the same [`Grid`] heads sent inline and model libraries answer from.
+type Laplace = Grid;
 
-impl Laplace {
-    fn new(gammas: &[f64], horizon: usize, precision: Option<f64>) -> Result<Laplace, InputError> {
-        let mut options = DEFAULT_FIT;
-        if let Some(p) = precision {
-            options.precision = p;
-        }
-        let inverter = Inverter::new(gammas, horizon, options)?;
-        // k = 1, the coarsest and most robust order, is always answered, even
-        // where the grid or the stated precision meets the accuracy target at
-        // no k: a learner's noisy estimates still decide well at k = 1 (README).
-        let max_k = inverter.max_k(MAX_K).max(1);
-        Ok(Laplace { inverter, max_k })
-    }
+/// The grid of a Laplace-only library: its stated precision, else
+/// [`DEFAULT_PRECISION`].
+fn laplace_grid(
+    gammas: &[f64],
+    horizon: usize,
+    precision: Option<f64>,
+) -> Result<Laplace, InputError> {
+    Grid::new(gammas, horizon, precision.unwrap_or(DEFAULT_PRECISION))
 }
 
 /// Why a library file was refused: the file and the first problem.
@@ -251,13 +244,13 @@ impl Library {
     /// ([`Inverter::max_k`]); at least 1, since k = 1 is always answered
     /// (the fallback where no k meets the target).
     pub fn max_k(&self) -> u32 {
-        self.laplace.as_ref().map_or(MAX_K, |l| l.max_k)
+        self.laplace.as_ref().map_or(MAX_K, |l| l.max_k())
     }
 
     /// The inversion of a Laplace-only library's grid; `None` for an exact
     /// library.
     pub fn inverter(&self) -> Option<&Inverter> {
-        self.laplace.as_ref().map(|l| &l.inverter)
+        self.laplace.as_ref().map(|l| l.inverter())
     }
 
     /// The same library stating that its values are good to `precision`
@@ -270,7 +263,7 @@ impl Library {
         check_precision(precision)?;
         self.precision = precision;
         if !self.is_exact() {
-            self.laplace = Some(Arc::new(Laplace::new(
+            self.laplace = Some(Arc::new(laplace_grid(
                 &self.gammas,
                 self.horizon,
                 precision,
@@ -496,7 +489,7 @@ impl Library {
         check_precision(precision)?;
         let laplace = match timelines {
             Some(_) => None,
-            None => Some(Arc::new(Laplace::new(&gammas, horizon, precision)?)),
+            None => Some(Arc::new(laplace_grid(&gammas, horizon, precision)?)),
         };
         // A default k above a Laplace-only library's max_k is kept: requests
         // that rely on it are refused with the library's max_k in the detail.
@@ -627,9 +620,40 @@ impl Library {
         self.check_order(k)?;
         let f = crate::maths::weights::weights(discount, k, self.horizon);
         match (&self.laplace, k) {
-            (Some(l), Order::Post(k)) => Ok(l.inverter.fit(k.get(), &f)),
+            (Some(l), Order::Post(k)) => Ok(l.inverter().fit(k.get(), &f)),
             _ => Ok(f),
         }
+    }
+
+    /// [`Library::weights`] and the error bound of the values they give: for
+    /// a Laplace-only library `b` with `|value − Σ_τ F_k(τ) g(τ)| ≤ b·Σ_τ|g(τ)|`
+    /// for samples good to its precision ([`crate::maths::heads`]); `None`
+    /// for an exact library, whose values are the sums themselves.
+    ///
+    /// # Errors
+    /// As [`Library::weights`].
+    pub fn weights_with_bound(
+        &self,
+        discount: &Discount,
+        k: Order,
+    ) -> Result<(Vec<f64>, Option<f64>), InputError> {
+        self.check_order(k)?;
+        match (&self.laplace, k) {
+            (Some(l), Order::Post(k)) => {
+                let c = l.coefficients(discount, k.get())?;
+                Ok((c.c, Some(c.error_bound)))
+            }
+            _ => Ok((
+                crate::maths::weights::weights(discount, k, self.horizon),
+                None,
+            )),
+        }
+    }
+
+    /// The grid a Laplace-only library answers from; `None` for an exact
+    /// library.
+    pub fn grid(&self) -> Option<&Grid> {
+        self.laplace.as_deref()
     }
 
     /// The row a value of `policy` at `state` is read from: its exact
@@ -679,7 +703,7 @@ impl Library {
         Ok(match &self.laplace {
             Some(l) => tau_star
                 .iter()
-                .map(|&t| v.dot(&l.inverter.fit_timeline(k.get(), t)))
+                .map(|&t| v.dot(&l.inverter().fit_timeline(k.get(), t)))
                 .collect(),
             None => vec![0.0; tau_star.len()],
         })

@@ -224,7 +224,7 @@ pub fn evaluate(
         }
 
         // γ^τ, and the bound on the rest of each series.
-        if tau % REFRESH_EVERY == 0 {
+        if tau.is_multiple_of(REFRESH_EVERY) {
             for (p, &gm) in pw.iter_mut().zip(&gs).take(hi).skip(lo) {
                 *p = gm.powf(tau as f64);
             }

@@ -150,8 +150,9 @@ pub struct Inverter {
     /// `V`: m × r.
     v: DMatrix<f64>,
     options: FitOptions,
-    /// α chosen by [`Regularization::Auto`] for each k, filled on first use.
-    auto_alpha: Vec<OnceLock<f64>>,
+    /// α chosen by [`Regularization::Auto`] for each k, and the worst bound
+    /// over the test horizons at that α, filled on first use.
+    auto_alpha: Vec<OnceLock<(f64, f64)>>,
 }
 
 impl PartialEq for Inverter {
@@ -303,7 +304,11 @@ impl Inverter {
     pub fn fit_with(&self, reg: Regularization, at_nodes: &[f64]) -> Vec<f64> {
         let n = self.nodes.len().min(at_nodes.len());
         let at = DVector::from_column_slice(&at_nodes[..n]);
-        let mut y = self.ut_w.columns(0, n) * at;
+        self.filtered(reg, self.ut_w.columns(0, n) * at)
+    }
+
+    /// `V · diag(filter) · y` for the projection `y = Uᵀ·diag(w)·target`.
+    fn filtered(&self, reg: Regularization, mut y: DVector<f64>) -> Vec<f64> {
         for (q, yq) in y.iter_mut().enumerate() {
             let x = self.s[q];
             *yq *= match reg {
@@ -329,19 +334,37 @@ impl Inverter {
 
     /// The α of [`Regularization::Auto`] at order k.
     pub fn auto_alpha(&self, k: u32) -> f64 {
+        self.auto_choice(k).0
+    }
+
+    /// `(α, worst bound at α)` of [`Regularization::Auto`] at order k: the α
+    /// of [`AUTO_ALPHAS`] whose worst bound over the test horizons is
+    /// smallest (the first on a tie). One sweep: each horizon's target and
+    /// its projection on the singular vectors are computed once for all α
+    /// (the same numbers [`Inverter::worst_bound_with`] computes per α).
+    fn auto_choice(&self, k: u32) -> (f64, f64) {
         let slot = self
             .auto_alpha
             .get(k as usize)
             .or_else(|| self.auto_alpha.last());
         let choose = || {
+            let mut worst = [0.0f64; AUTO_ALPHAS.len()];
+            for t in test_horizons(self.horizon) {
+                let at = horizon_weights_at(&self.nodes, k, t);
+                let n = self.nodes.len().min(at.len());
+                let projected = self.ut_w.columns(0, n) * DVector::from_column_slice(&at[..n]);
+                for (w, &a) in worst.iter_mut().zip(&AUTO_ALPHAS) {
+                    let c = self.filtered(Regularization::Tikhonov(a), projected.clone());
+                    *w = w.max(self.error_bound(&c, &at));
+                }
+            }
             let mut best = (f64::INFINITY, AUTO_ALPHAS[0]);
-            for a in AUTO_ALPHAS {
-                let bound = self.worst_bound_with(k, Regularization::Tikhonov(a));
+            for (&bound, &a) in worst.iter().zip(&AUTO_ALPHAS) {
                 if bound < best.0 {
                     best = (bound, a);
                 }
             }
-            best.1
+            (best.1, best.0)
         };
         match slot {
             Some(cell) => *cell.get_or_init(choose),
@@ -390,6 +413,31 @@ impl Inverter {
         self.residual(c, at_nodes) + self.options.precision * c.iter().map(|x| x.abs()).sum::<f64>()
     }
 
+    /// The error bound of an answer `Σ_j c_j V̂_j` as a fraction of the
+    /// reward mass: `max_{τ=1..H} |Σ_j c_j γ_j^{τ−1} − w(τ)| + ε·Σ_j |c_j|`,
+    /// with `weights[τ − 1] = w(τ)` over every τ = 1..=H (missing entries
+    /// count as 0) and ε the grid's sample precision.
+    ///
+    /// For any timeline g over τ = 1..H and samples with
+    /// `|V̂_j − V_j| ≤ ε·Σ|g|`, `V_j = Σ_τ γ_j^{τ−1} g(τ)`:
+    /// `|Σ_j c_j V̂_j − Σ_τ w(τ) g(τ)| ≤ bound · Σ_τ |g(τ)|`, since the
+    /// error is `Σ_τ g(τ)·(fit(τ) − w(τ)) + Σ_j c_j (V̂_j − V_j)`. Unlike
+    /// [`Inverter::error_bound`] it takes the residual at every τ, not only
+    /// at the nodes, so it holds for every timeline (m·H products).
+    pub fn bound(&self, c: &[f64], weights: &[f64]) -> f64 {
+        let mut powers = vec![1.0f64; self.gammas.len()];
+        let mut worst = 0.0f64;
+        for tau in 0..self.horizon {
+            let fitted = super::rows::dot(&powers, c);
+            let target = weights.get(tau).copied().unwrap_or(0.0);
+            worst = worst.max((fitted - target).abs());
+            for (p, g) in powers.iter_mut().zip(&self.gammas) {
+                *p *= g;
+            }
+        }
+        worst + self.options.precision * c.iter().map(|x| x.abs()).sum::<f64>()
+    }
+
     /// `max_i |Σ_j c_j γ_j^{τ_i−1} − w(τ_i)|` over the nodes.
     pub fn residual(&self, c: &[f64], at_nodes: &[f64]) -> f64 {
         let fitted = &self.design * DVector::from_column_slice(c);
@@ -432,11 +480,10 @@ impl Inverter {
     /// The largest bound of the module docs over the horizon specs of
     /// [`Inverter::max_k`], at order k, with the library's regularization.
     pub fn worst_bound(&self, k: u32) -> f64 {
-        let reg = match self.options.regularization {
-            Regularization::Auto => Regularization::Tikhonov(self.auto_alpha(k)),
-            r => r,
-        };
-        self.worst_bound_with(k, reg)
+        match self.options.regularization {
+            Regularization::Auto => self.auto_choice(k).1,
+            r => self.worst_bound_with(k, r),
+        }
     }
 
     fn worst_bound_with(&self, k: u32, reg: Regularization) -> f64 {

@@ -8,11 +8,13 @@
 //! - [`planning`]: making those policies (value iteration).
 //! - [`evaluate`]: exact timelines `g(τ)` and Laplace samples `V_γ`.
 //! - [`inversion`]: values and timelines from Laplace samples alone (fit, online Post).
+//! - [`heads`]: value heads on a γ grid: coefficients of (spec, k) and their error bound.
 //! - [`rows`]: rows of `f32` or `f64` numbers and their dot products with weights.
 //! - [`rng`]: the seeded generator of rollouts, learning and noise.
 
 pub mod discount;
 pub mod evaluate;
+pub mod heads;
 pub mod inversion;
 pub mod mdp;
 pub(crate) mod parallel;

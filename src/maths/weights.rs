@@ -136,7 +136,7 @@ impl ImpulseKernel {
 
 /// `f(τ)·[τ ≤ D]`: the weight on the undistorted timeline.
 fn exact_value(d: &Discount, tau: f64) -> f64 {
-    let within = |dl: &Option<f64>| dl.map_or(true, |dl| tau <= dl);
+    let within = |dl: &Option<f64>| dl.is_none_or(|dl| tau <= dl);
     match d {
         Discount::Exponential { gamma, deadline } => {
             if within(deadline) {
@@ -164,7 +164,7 @@ fn exact_value(d: &Discount, tau: f64) -> f64 {
             }
         }
         Discount::Window { from, to, deadline } => {
-            let below_end = to.map_or(true, |b| tau <= b);
+            let below_end = to.is_none_or(|b| tau <= b);
             if tau > *from && below_end && within(deadline) {
                 1.0
             } else {

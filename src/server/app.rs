@@ -3,7 +3,7 @@
 
 use super::error::ApiError;
 use super::layers;
-use super::routes::{self, admin, decide, episodes, health, libraries, rollout, web};
+use super::routes::{self, admin, decide, episodes, heads, health, libraries, rollout, web};
 use super::state::AppState;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{Method, Uri};
@@ -40,11 +40,20 @@ pub fn app(state: AppState) -> Router {
             post(decide::batch).layer(DefaultBodyLimit::max(config.batch_body_limit)),
         )
         .route("/v1/libraries/{id}/model", get(libraries::model))
-        .route("/v1/libraries/{id}/timeline", get(libraries::timeline))
+        .route(
+            "/v1/libraries/{id}/timeline",
+            get(libraries::timeline).post(libraries::timeline_at_observation),
+        )
         .route("/v1/libraries/{id}/episodes", post(episodes::start))
         .route("/v1/libraries/{id}/rollout", post(rollout::rollout))
         .route("/v1/episodes/{id}/step", post(episodes::step))
         .route("/v1/episodes/{id}", delete(episodes::end))
+        .route("/v1/weights", post(heads::weights))
+        .route("/v1/decide", post(heads::decide))
+        .route(
+            "/v1/decide/batch",
+            post(heads::batch).layer(DefaultBodyLimit::max(config.batch_body_limit)),
+        )
         .route("/admin/reload", post(admin::reload))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),

@@ -3,6 +3,7 @@
 //! without parsing it or looking it up, one decision buffer for all, and each
 //! item's failure answered in its place.
 
+use super::cache::Weights;
 use super::decision::{
     cached_weights, check_id, decide_with, resolve_k, resolve_state, resolve_subset, write_decision,
 };
@@ -89,7 +90,7 @@ struct LastSpec<'a> {
     discount: &'a str,
     k: Option<&'a str>,
     order: Order,
-    weights: Arc<[f64]>,
+    weights: Arc<Weights>,
 }
 
 /// What answering a batch reuses from item to item.

@@ -90,12 +90,49 @@ impl Hash for WeightKey {
     }
 }
 
+/// The weights of one key, and the error bound of the values they give
+/// (reference §2.8; `None` for exact timelines). Reads as its weights.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Weights {
+    weights: Vec<f64>,
+    error_bound: Option<f64>,
+}
+
+impl Weights {
+    /// `weights`, whose values are off by at most `error_bound · Σ|g|`.
+    pub fn new(weights: Vec<f64>, error_bound: Option<f64>) -> Weights {
+        Weights {
+            weights,
+            error_bound,
+        }
+    }
+
+    /// The error bound, as a fraction of the reward mass Σ|g|.
+    pub fn error_bound(&self) -> Option<f64> {
+        self.error_bound
+    }
+}
+
+impl std::ops::Deref for Weights {
+    type Target = [f64];
+
+    fn deref(&self) -> &[f64] {
+        &self.weights
+    }
+}
+
+impl From<Vec<f64>> for Weights {
+    fn from(weights: Vec<f64>) -> Weights {
+        Weights::new(weights, None)
+    }
+}
+
 /// A bounded map from [`WeightKey`] to weights. When full, about half of the
 /// entries, chosen pseudo-randomly, are dropped: cheap, and fair to no one
 /// spec in particular.
 #[derive(Debug)]
 pub struct WeightCache {
-    map: DashMap<WeightKey, Arc<[f64]>>,
+    map: DashMap<WeightKey, Arc<Weights>>,
     capacity: usize,
     hits: AtomicU64,
     misses: AtomicU64,
@@ -121,14 +158,14 @@ impl WeightCache {
     pub fn get_or_compute(
         &self,
         key: WeightKey,
-        compute: impl FnOnce(&Discount, Order) -> Result<Vec<f64>, InputError>,
-    ) -> Result<Arc<[f64]>, InputError> {
+        compute: impl FnOnce(&Discount, Order) -> Result<Weights, InputError>,
+    ) -> Result<Arc<Weights>, InputError> {
         if let Some(w) = self.map.get(&key) {
             self.hits.fetch_add(1, Ordering::Relaxed);
             return Ok(Arc::clone(w.value()));
         }
         self.misses.fetch_add(1, Ordering::Relaxed);
-        let weights: Arc<[f64]> = compute(&key.discount, key.k)?.into();
+        let weights = Arc::new(compute(&key.discount, key.k)?);
         if self.capacity > 0 {
             if self.map.len() >= self.capacity {
                 self.evict();
@@ -189,10 +226,10 @@ mod tests {
     #[test]
     fn second_lookup_hits() {
         let c = WeightCache::new(8);
-        let w = c.get_or_compute(key(3.0), |_, _| Ok(vec![1.0, 2.0]));
-        assert_eq!(w.as_deref().ok(), Some(&[1.0, 2.0][..]));
-        let again = c.get_or_compute(key(3.0), |_, _| Ok(vec![9.0]));
-        assert_eq!(again.as_deref().ok(), Some(&[1.0, 2.0][..]));
+        let w = c.get_or_compute(key(3.0), |_, _| Ok(vec![1.0, 2.0].into()));
+        assert_eq!(w.as_deref().map(|w| &w[..]).ok(), Some(&[1.0, 2.0][..]));
+        let again = c.get_or_compute(key(3.0), |_, _| Ok(vec![9.0].into()));
+        assert_eq!(again.as_deref().map(|w| &w[..]).ok(), Some(&[1.0, 2.0][..]));
         assert_eq!((c.hits(), c.misses()), (1, 1));
     }
 
@@ -201,7 +238,7 @@ mod tests {
     fn stays_bounded() {
         let c = WeightCache::new(16);
         for i in 0..1000 {
-            let _ = c.get_or_compute(key(f64::from(i)), |_, _| Ok(vec![0.0]));
+            let _ = c.get_or_compute(key(f64::from(i)), |_, _| Ok(vec![0.0].into()));
             assert!(c.len() <= 16);
         }
     }

@@ -3,7 +3,7 @@
 //! against a library, take the weights of `(spec, k)` from the cache, decide
 //! over the source's rows, write the decision JSON.
 
-use super::cache::WeightKey;
+use super::cache::{WeightKey, Weights};
 use super::error::ApiError;
 use super::registry::LoadedLibrary;
 use super::state::AppState;
@@ -75,14 +75,15 @@ pub fn cached_weights(
     loaded: &LoadedLibrary,
     k: Order,
     discount: Discount,
-) -> Result<Arc<[f64]>, ApiError> {
+) -> Result<Arc<Weights>, ApiError> {
     let key = WeightKey {
         library: loaded.uid(),
         k,
         discount,
     };
     Ok(state.cache().get_or_compute(key, |d, k| {
-        loaded.lib().weights(d, k).map(without_trailing_zeros)
+        let (w, bound) = loaded.lib().weights_with_bound(d, k)?;
+        Ok(Weights::new(without_trailing_zeros(w), bound))
     })?)
 }
 
@@ -102,11 +103,12 @@ pub fn decide_with(
     loaded: &LoadedLibrary,
     s: usize,
     k: Order,
-    weights: &[f64],
+    weights: &Weights,
     subset: Option<&[usize]>,
     out: &mut Decision,
 ) {
     decide_into(&AtState::new(loaded.lib(), s), k, weights, subset, out);
+    out.error_bound = weights.error_bound();
 }
 
 /// The decision at a resolved state, with cached weights, counted.

@@ -1,18 +1,36 @@
 //! The table of live episodes (reference §7, paper Alg. 1): bounded in
 //! number, each dropped when idle, each on the library it started on.
 
-use super::registry::LoadedLibrary;
+use super::registry::{LoadedLibrary, LoadedModel};
 use crate::maths::discount::{Discount, Order};
 use dashmap::DashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+/// What an episode runs on: a tabular library or a model library.
+#[derive(Debug, Clone)]
+pub enum Held {
+    /// A tabular library (steps send states).
+    Table(Arc<LoadedLibrary>),
+    /// A model library (steps send observations).
+    Model(Arc<LoadedModel>),
+}
+
+impl Held {
+    fn uid(&self) -> u64 {
+        match self {
+            Held::Table(l) => l.uid(),
+            Held::Model(m) => m.uid(),
+        }
+    }
+}
+
 /// One live episode: the library it started on, its spec and order, and
 /// how far it has come.
 #[derive(Debug)]
 struct Episode {
-    library: Arc<LoadedLibrary>,
+    library: Held,
     discount: Discount,
     k: Order,
     t: u64,
@@ -53,6 +71,11 @@ impl Episodes {
         discount: Discount,
         k: Order,
     ) -> bool {
+        self.start_on(id, Held::Table(library), discount, k)
+    }
+
+    /// [`Episodes::start`] on a tabular or a model library.
+    pub fn start_on(&self, id: String, library: Held, discount: Discount, k: Order) -> bool {
         if !self.reserve() {
             return false;
         }
@@ -112,15 +135,24 @@ impl Episodes {
         uids
     }
 
-    /// The library a live episode runs on (an idle one is dropped here).
+    /// The tabular library a live episode runs on (an idle one is dropped
+    /// here); `None` for an episode on a model library too.
     pub fn library_of(&self, id: &str) -> Option<Arc<LoadedLibrary>> {
+        match self.held_by(id)? {
+            Held::Table(l) => Some(l),
+            Held::Model(_) => None,
+        }
+    }
+
+    /// What a live episode runs on (an idle one is dropped here).
+    pub fn held_by(&self, id: &str) -> Option<Held> {
         let e = self.map.get(id)?;
         if e.last_used.elapsed() > self.idle_timeout {
             drop(e);
             self.remove(id);
             return None;
         }
-        Some(Arc::clone(&e.library))
+        Some(e.library.clone())
     }
 
     /// Moves the episode one step on: its new `t` and spec.

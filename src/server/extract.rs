@@ -14,6 +14,7 @@ use serde::de::{Deserialize, DeserializeOwned};
 /// body limit, 400 if it is not JSON, 422 if it is JSON of the wrong shape
 /// (unknown fields included).
 #[derive(Debug)]
+#[allow(dead_code)] // The decide routes read JsonBytes: a model library's body has another shape.
 pub struct JsonBody<T>(pub T);
 
 fn is_json(headers: &HeaderMap) -> bool {

@@ -18,6 +18,11 @@
 //!   weights; the decision over the source's rows; its JSON).
 //! - `batch`: the batch path.
 //! - `cache`: the weight cache. `episode_table`: live episodes.
+//! - `grids`: the γ grids of heads sent inline, factorised once each.
+//! - `heads`: answers from heads sent inline (weights, decide, batch).
+//! - `numbers`: arrays of numbers read straight from a request's text.
+//! - `observations`: the decision path of model libraries (observations in
+//!   place of states).
 //! - `metrics`: the counters and their text. `layers`: request ids, spans,
 //!   metrics, timeout and concurrency around every handler.
 //! - `app`: the router of every route and its layers, and [`run`].
@@ -32,9 +37,13 @@ mod decision;
 mod episode_table;
 mod error;
 mod extract;
+mod grids;
+mod heads;
 mod ids;
 mod layers;
 mod metrics;
+mod numbers;
+mod observations;
 mod registry;
 mod routes;
 mod startup;
@@ -45,7 +54,10 @@ pub use batch::MAX_BATCH_ITEMS;
 pub use config::{Config, LogFormat, ServeArgs, DEFAULT_MAX_CONCURRENT_REQUESTS};
 pub use error::ApiError;
 pub use layers::REQUEST_LOG_TARGET;
-pub use registry::{load_directory, LoadedLibrary, Registry, MDP_SOURCE_SUFFIX, REFERENCE_ID};
+pub use registry::{
+    load_directory, load_set, LibrarySet, LoadedLibrary, LoadedModel, Registry, MDP_SOURCE_SUFFIX,
+    REFERENCE_ID,
+};
 pub use routes::decide::DecideRequest;
 pub use startup::serve_command;
 pub use state::AppState;

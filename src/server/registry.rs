@@ -4,6 +4,7 @@
 
 use super::metrics::DecisionCounters;
 use crate::library::{Library, LibraryError};
+use crate::model::ModelLibrary;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -19,12 +20,18 @@ pub struct LoadedLibrary {
 
 static NEXT_UID: AtomicU64 = AtomicU64::new(1);
 
+/// A new uid: libraries, model libraries and inline grids draw from one
+/// counter, so that their weights never share a key in the weight cache.
+pub(crate) fn next_uid() -> u64 {
+    NEXT_UID.fetch_add(1, Ordering::Relaxed)
+}
+
 impl LoadedLibrary {
     /// `lib` in service under `id`, counting its decisions in `decisions`.
     pub fn new(id: String, lib: Library, decisions: Arc<DecisionCounters>) -> LoadedLibrary {
         LoadedLibrary {
             id,
-            uid: NEXT_UID.fetch_add(1, Ordering::Relaxed),
+            uid: next_uid(),
             lib,
             decisions,
         }
@@ -52,16 +59,110 @@ impl LoadedLibrary {
     }
 }
 
+/// One model library in service (reference §5.7): immutable, held by `Arc`
+/// as a [`LoadedLibrary`] is.
+#[derive(Debug)]
+pub struct LoadedModel {
+    id: String,
+    uid: u64,
+    model: ModelLibrary,
+    decisions: Arc<DecisionCounters>,
+}
+
+impl LoadedModel {
+    /// `model` in service under `id`, counting its decisions in `decisions`.
+    pub fn new(id: String, model: ModelLibrary, decisions: Arc<DecisionCounters>) -> LoadedModel {
+        LoadedModel {
+            id,
+            uid: next_uid(),
+            model,
+            decisions,
+        }
+    }
+
+    /// The id in URLs (the manifest's file stem).
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    /// Unique per load: the weight cache's key.
+    pub fn uid(&self) -> u64 {
+        self.uid
+    }
+
+    /// The model library.
+    pub fn model(&self) -> &ModelLibrary {
+        &self.model
+    }
+
+    /// Decisions made on it, by chosen row.
+    pub fn decisions(&self) -> &Arc<DecisionCounters> {
+        &self.decisions
+    }
+}
+
+/// What a library directory holds: tabular libraries and model libraries,
+/// each with its id.
+#[derive(Debug, Default)]
+pub struct LibrarySet {
+    /// Library files (`fechner.library/v1`, JSON or safetensors).
+    pub tables: Vec<(String, Library)>,
+    /// Model library manifests (`fechner.model/v1`) with their networks.
+    pub models: Vec<(String, ModelLibrary)>,
+}
+
+impl LibrarySet {
+    /// Every id, sorted.
+    pub fn ids(&self) -> Vec<String> {
+        let mut ids: Vec<String> = self
+            .tables
+            .iter()
+            .map(|(id, _)| id.clone())
+            .chain(self.models.iter().map(|(id, _)| id.clone()))
+            .collect();
+        ids.sort();
+        ids
+    }
+}
+
 /// The set of libraries in service, sorted by id.
 #[derive(Debug, Default)]
 pub struct Registry {
     libraries: Vec<Arc<LoadedLibrary>>,
+    models: Vec<Arc<LoadedModel>>,
 }
 
 impl Registry {
     /// `libraries` (id, library) in service, keeping the decision counters of
     /// `previous` where a library keeps its id and policy names.
     pub fn replacing(previous: &Registry, libraries: Vec<(String, Library)>) -> Registry {
+        Registry::replacing_set(
+            previous,
+            LibrarySet {
+                tables: libraries,
+                models: Vec::new(),
+            },
+        )
+    }
+
+    /// [`Registry::replacing`] for a whole directory's set, model libraries
+    /// included (their counters kept as a library's are).
+    pub fn replacing_set(previous: &Registry, set: LibrarySet) -> Registry {
+        let LibrarySet {
+            tables: libraries,
+            models,
+        } = set;
+        let mut models: Vec<Arc<LoadedModel>> = models
+            .into_iter()
+            .map(|(id, model)| {
+                let decisions = match previous.model(&id) {
+                    Some(prev) if prev.decisions.fits(model.rows()) => Arc::clone(&prev.decisions),
+                    _ => Arc::new(DecisionCounters::new(model.rows().to_vec())),
+                };
+                Arc::new(LoadedModel::new(id, model, decisions))
+            })
+            .collect();
+        models.sort_by(|a, b| a.id.cmp(&b.id));
         let mut loaded: Vec<Arc<LoadedLibrary>> = libraries
             .into_iter()
             .map(|(id, lib)| {
@@ -74,7 +175,20 @@ impl Registry {
             })
             .collect();
         loaded.sort_by(|a, b| a.id.cmp(&b.id));
-        Registry { libraries: loaded }
+        Registry {
+            libraries: loaded,
+            models,
+        }
+    }
+
+    /// The model library with this id.
+    pub fn model(&self, id: &str) -> Option<&Arc<LoadedModel>> {
+        self.models.iter().find(|l| l.id == id)
+    }
+
+    /// The model libraries, sorted by id.
+    pub fn models(&self) -> &[Arc<LoadedModel>] {
+        &self.models
     }
 
     /// The library with this id.
@@ -94,18 +208,33 @@ pub const MDP_SOURCE_SUFFIX: &str = ".mdp.json";
 /// Id of the built-in library served where the directory does not exist.
 pub const REFERENCE_ID: &str = "fig5";
 
+/// The tabular libraries of [`load_set`] (a directory's model libraries are
+/// loaded, and checked, but left out).
+///
+/// # Errors
+/// As [`load_set`].
+pub fn load_directory(dir: &Path) -> Result<Vec<(String, Library)>, LibraryError> {
+    load_set(dir).map(|set| set.tables)
+}
+
 /// Every library file (`*.json`, `*.safetensors`) of `dir`, id = file stem,
 /// sorted by id; the built-in reference library where `dir` does not exist.
 /// Files named `*.mdp.json` are the MDP sources libraries are built from
-/// (`policies/fig5.mdp.json` beside `policies/fig5.json`) and are skipped.
+/// (`policies/fig5.mdp.json` beside `policies/fig5.json`) and are skipped. A
+/// JSON file whose `format` is `fechner.model/v1` is a model library
+/// manifest, loaded with its network (`*.onnx` files are networks, not
+/// libraries: only a manifest brings one in).
 ///
 /// # Errors
 /// A file that fails to load, two files with one stem, or no library file.
-pub fn load_directory(dir: &Path) -> Result<Vec<(String, Library)>, LibraryError> {
+pub fn load_set(dir: &Path) -> Result<LibrarySet, LibraryError> {
     let fail =
         |source: &Path, problem: String| LibraryError::new(source.display().to_string(), problem);
     if !dir.exists() {
-        return Ok(vec![(REFERENCE_ID.to_string(), Library::reference())]);
+        return Ok(LibrarySet {
+            tables: vec![(REFERENCE_ID.to_string(), Library::reference())],
+            models: Vec::new(),
+        });
     }
     let entries =
         std::fs::read_dir(dir).map_err(|e| fail(dir, format!("cannot read the directory: {e}")))?;
@@ -152,8 +281,22 @@ pub fn load_directory(dir: &Path) -> Result<Vec<(String, Library)>, LibraryError
             "no library files (*.json, *.safetensors) in the directory".into(),
         ));
     }
-    files
-        .into_iter()
-        .map(|(id, path)| Library::load(&path).map(|lib| (id, lib)))
-        .collect()
+    let mut set = LibrarySet::default();
+    for (id, path) in files {
+        if crate::library::is_safetensors(&path) {
+            set.tables.push((id, Library::load(&path)?));
+            continue;
+        }
+        let source = path.display().to_string();
+        let bytes = std::fs::read(&path)
+            .map_err(|e| LibraryError::new(&source, format!("cannot read: {e}")))?;
+        if crate::model::is_manifest(&bytes) {
+            set.models
+                .push((id, ModelLibrary::from_slice(&bytes, &path)?));
+        } else {
+            set.tables
+                .push((id, Library::from_json_slice(&bytes, &source)?));
+        }
+    }
+    Ok(set)
 }

@@ -4,7 +4,7 @@
 use super::app::run;
 use super::config::{LogFormat, ServeArgs};
 use super::metrics::ReloadTrigger;
-use super::registry::load_directory;
+use super::registry::load_set;
 use super::state::AppState;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -85,7 +85,7 @@ fn log_loaded(id: &str, lib: &crate::library::Library) {
 async fn serve(args: ServeArgs) -> ExitCode {
     let config = args.config();
     let dir = config.policies_dir.clone();
-    let libraries = match tokio::task::spawn_blocking(move || load_directory(&dir)).await {
+    let set = match tokio::task::spawn_blocking(move || load_set(&dir)).await {
         Ok(Ok(libs)) => libs,
         Ok(Err(e)) => {
             tracing::error!("{e}");
@@ -102,10 +102,21 @@ async fn serve(args: ServeArgs) -> ExitCode {
             "library directory not found: serving the built-in reference library"
         );
     }
-    for (id, lib) in &libraries {
+    for (id, lib) in &set.tables {
         log_loaded(id, lib);
     }
-    let state = AppState::new(libraries, config);
+    for (id, model) in &set.models {
+        tracing::info!(
+            id = %id,
+            name = model.name(),
+            rows = model.rows().len(),
+            observation_size = model.observation_size(),
+            gammas = model.grid().gammas().len(),
+            max_k = model.grid().max_k(),
+            "model library loaded"
+        );
+    }
+    let state = AppState::from_set(set, config);
     let listener = match tokio::net::TcpListener::bind(&args.addr).await {
         Ok(l) => l,
         Err(e) => {

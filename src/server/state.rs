@@ -6,8 +6,9 @@ use super::cache::WeightCache;
 use super::config::Config;
 use super::episode_table::Episodes;
 use super::error::ApiError;
+use super::grids::GridCache;
 use super::metrics::{Metrics, ReloadTrigger};
-use super::registry::{load_directory, LoadedLibrary, Registry};
+use super::registry::{load_set, LibrarySet, LoadedLibrary, LoadedModel, Registry};
 use crate::library::{Library, LibraryError};
 use arc_swap::ArcSwap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -19,6 +20,7 @@ struct Shared {
     registry: ArcSwap<Registry>,
     ready: AtomicBool,
     cache: WeightCache,
+    grids: GridCache,
     episodes: Episodes,
     metrics: Metrics,
     reload: tokio::sync::Mutex<()>,
@@ -46,6 +48,7 @@ impl AppState {
         AppState(Arc::new(Shared {
             in_flight: Arc::new(tokio::sync::Semaphore::new(permits)),
             cache: WeightCache::new(config.weight_cache_entries),
+            grids: GridCache::default(),
             episodes: Episodes::new(config.max_episodes, config.episode_idle_timeout),
             config,
             registry: ArcSwap::from_pointee(Registry::default()),
@@ -58,11 +61,29 @@ impl AppState {
     /// Puts `libraries` in service, replacing the current set, and marks the
     /// service ready. Episodes keep the libraries they started on.
     pub fn install(&self, libraries: Vec<(String, Library)>) {
-        let registry = Registry::replacing(&self.0.registry.load(), libraries);
+        self.install_set(LibrarySet {
+            tables: libraries,
+            models: Vec::new(),
+        });
+    }
+
+    /// A ready service answering from a directory's whole set, model
+    /// libraries included.
+    pub fn from_set(set: LibrarySet, config: Config) -> AppState {
+        let state = AppState::loading(config);
+        state.install_set(set);
+        state
+    }
+
+    /// [`AppState::install`] for a whole set, model libraries included.
+    pub fn install_set(&self, set: LibrarySet) {
+        let registry = Registry::replacing_set(&self.0.registry.load(), set);
         let mut live: Vec<u64> = registry.libraries().iter().map(|l| l.uid()).collect();
+        live.extend(registry.models().iter().map(|l| l.uid()));
         self.0.registry.store(Arc::new(registry));
         self.0.ready.store(true, Ordering::Release);
         live.extend(self.0.episodes.library_uids());
+        live.extend(self.0.grids.uids());
         self.0.cache.retain_libraries(&live);
     }
 
@@ -74,17 +95,36 @@ impl AppState {
     /// The library `id` of the registry in service now.
     ///
     /// # Errors
-    /// 503 before the libraries are loaded, 404 for an unknown id.
+    /// 503 before the libraries are loaded, 404 for an unknown id, 422 for a
+    /// model library (a route that takes model libraries asks
+    /// [`AppState::model`] first).
     pub fn library(&self, id: &str) -> Result<Arc<LoadedLibrary>, ApiError> {
         if !self.is_ready() {
             return Err(ApiError::NotReady);
         }
-        self.0
-            .registry
-            .load()
-            .get(id)
-            .cloned()
-            .ok_or_else(|| ApiError::UnknownLibrary(id.to_string()))
+        let registry = self.0.registry.load();
+        if let Some(lib) = registry.get(id) {
+            return Ok(Arc::clone(lib));
+        }
+        if registry.model(id).is_some() {
+            return Err(ApiError::invalid(
+                "",
+                format!("library {id:?} is a model library (it decides over observations with a network); this route takes tabular libraries"),
+            ));
+        }
+        Err(ApiError::UnknownLibrary(id.to_string()))
+    }
+
+    /// The model library `id`, if `id` is one (`None` for a tabular or an
+    /// unknown id).
+    ///
+    /// # Errors
+    /// 503 before the libraries are loaded.
+    pub fn model(&self, id: &str) -> Result<Option<Arc<LoadedModel>>, ApiError> {
+        if !self.is_ready() {
+            return Err(ApiError::NotReady);
+        }
+        Ok(self.0.registry.load().model(id).cloned())
     }
 
     /// Whether libraries have been installed.
@@ -100,6 +140,11 @@ impl AppState {
     /// The weight cache.
     pub fn cache(&self) -> &WeightCache {
         &self.0.cache
+    }
+
+    /// The γ grids of heads sent inline.
+    pub fn grids(&self) -> &GridCache {
+        &self.0.grids
     }
 
     /// The live episodes.
@@ -125,6 +170,12 @@ impl AppState {
                 .libraries()
                 .iter()
                 .map(|l| (l.id(), l.decisions().as_ref()))
+                .chain(
+                    registry
+                        .models()
+                        .iter()
+                        .map(|l| (l.id(), l.decisions().as_ref())),
+                )
                 .collect(),
             cache: &self.0.cache,
             live_episodes: self.0.episodes.live(),
@@ -140,7 +191,7 @@ impl AppState {
     pub async fn reload(&self) -> Result<Vec<String>, LibraryError> {
         let _guard = self.0.reload.lock().await;
         let dir = self.0.config.policies_dir.clone();
-        let libs = tokio::task::spawn_blocking(move || load_directory(&dir))
+        let libs = tokio::task::spawn_blocking(move || load_set(&dir))
             .await
             .map_err(|e| {
                 LibraryError::new(
@@ -148,8 +199,8 @@ impl AppState {
                     format!("loading failed: {e}"),
                 )
             })??;
-        let ids = libs.iter().map(|(id, _)| id.clone()).collect();
-        self.install(libs);
+        let ids = libs.ids();
+        self.install_set(libs);
         Ok(ids)
     }
 

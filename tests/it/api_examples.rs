@@ -33,6 +33,10 @@ const OPERATIONS: &[(&str, &str)] = &[
     ("post", "/v1/episodes/{id}/step"),
     ("delete", "/v1/episodes/{id}"),
     ("post", "/v1/libraries/{id}/rollout"),
+    ("post", "/v1/weights"),
+    ("post", "/v1/decide"),
+    ("post", "/v1/decide/batch"),
+    ("post", "/v1/libraries/{id}/timeline"),
     ("post", "/admin/reload"),
 ];
 
@@ -397,7 +401,7 @@ fn check_decision(d: &Value, policies: &[String], subset: Option<&[&str]>) {
     let expected: Vec<&str> = policies
         .iter()
         .map(String::as_str)
-        .filter(|p| subset.map_or(true, |s| s.contains(p)))
+        .filter(|p| subset.is_none_or(|s| s.contains(p)))
         .collect();
     assert_eq!(
         names, expected,
@@ -936,7 +940,15 @@ async fn contract() {
     timeline(&api, &summary).await;
     episodes(&api, &summary).await;
     rollout(&api, &summary).await;
+    heads(&api).await;
     generic_errors(&api).await;
+
+    // Model libraries: a second server on tests/data/models.
+    let models_server =
+        crate::support::binary::Serve::new(&root().join("tests/data/models")).start();
+    let models = Api::new(&models_server.base, document());
+    model_libraries(&models).await;
+    api.covered.lock().unwrap().extend(models.covered());
 
     // Admin routes are disabled without a token (404), and need the right one.
     api.call(Method::POST, "/admin/reload", &[])
@@ -979,6 +991,151 @@ async fn contract() {
     let covered = api.covered();
     let missed: Vec<_> = operations().difference(&covered).cloned().collect();
     assert!(missed.is_empty(), "operations not exercised: {missed:?}");
+}
+
+/// Value heads sent inline: `POST /v1/weights`, `/v1/decide`, `/v1/decide/batch`.
+async fn heads(api: &Api) {
+    let gammas = json!([0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99, 0.999]);
+    let spec = horizon(10);
+    let w = api
+        .post(
+            "/v1/weights",
+            &[],
+            json!({"gammas": gammas, "discount": spec, "precision": 1e-4}),
+        )
+        .expect(200)
+        .await;
+    assert_eq!(w.json["coefficients"].as_array().map(Vec::len), Some(8));
+    api.post(
+        "/v1/weights",
+        &[],
+        json!({"gammas": gammas, "discount": spec}),
+    )
+    .invalid_by_schema()
+    .expect(422)
+    .await;
+    let rows = json!([
+        [1, 1, 1, 1, 1, 1, 1, 1],
+        [0, 0, 0.1, 0.2, 0.6, 1.2, 2.5, 2.9]
+    ]);
+    let d = api
+        .post(
+            "/v1/decide",
+            &[],
+            json!({"gammas": gammas, "discount": spec, "precision": 1e-4, "values": rows, "names": ["a", "b"], "id": 3}),
+        )
+        .expect(200)
+        .await;
+    assert_eq!(d.json["id"], 3);
+    api.post(
+        "/v1/decide",
+        &[],
+        json!({"gammas": gammas, "discount": spec, "precision": 1e-4, "values": [[1, 2]]}),
+    )
+    .invalid_by_schema()
+    .expect(422)
+    .await;
+    let b = api
+        .post(
+            "/v1/decide/batch",
+            &[],
+            json!({"gammas": gammas, "discount": spec, "precision": 1e-4, "values": [rows, [[1, 1, 1, 1, 1, 1, 1, 1, 1]]]}),
+        )
+        .expect(200)
+        .await;
+    assert!(b.json["results"][1].get("error").is_some());
+    api.post(
+        "/v1/decide/batch",
+        &[],
+        json!({"gammas": gammas, "discount": spec, "precision": 2, "values": [rows]}),
+    )
+    .invalid_by_schema()
+    .expect(422)
+    .await;
+}
+
+/// A model library's routes, on a server of `tests/data/models`.
+async fn model_libraries(api: &Api) {
+    let deadline = Instant::now() + STARTUP;
+    while api
+        .http
+        .get(format!("{}/readyz", api.base))
+        .send()
+        .await
+        .map(|r| r.status().as_u16())
+        .unwrap_or(0)
+        != 200
+    {
+        assert!(
+            Instant::now() < deadline,
+            "the model libraries did not load"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let list = api.get("/v1/libraries", &[]).expect(200).await;
+    assert_eq!(list.json["libraries"].as_array().map(Vec::len), Some(4));
+    api.get("/v1/libraries/{id}", &["mlp"]).expect(200).await;
+    let obs = json!([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]);
+    let d = api
+        .post(
+            "/v1/libraries/{id}/decide",
+            &["mlp"],
+            json!({"observation": obs, "discount": horizon(20), "id": "x"}),
+        )
+        .expect(200)
+        .await;
+    assert!(d.json["index"].is_u64());
+    api.post(
+        "/v1/libraries/{id}/decide",
+        &["mlp"],
+        json!({"state": "0,0", "discount": horizon(20)}),
+    )
+    .expect(422)
+    .await;
+    api.post(
+        "/v1/libraries/{id}/decide/batch",
+        &["mlp"],
+        json!({"requests": [{"observation": obs, "discount": horizon(20)}, {"observation": [1], "discount": horizon(20)}]}),
+    )
+    .expect(200)
+    .await;
+    api.post(
+        "/v1/libraries/{id}/timeline",
+        &["mlp"],
+        json!({"observation": obs, "policy": "p0", "points": 8}),
+    )
+    .expect(200)
+    .await;
+    api.post(
+        "/v1/libraries/{id}/timeline",
+        &["onehot-table"],
+        json!({"observation": obs, "policy": "A"}),
+    )
+    .expect(422)
+    .await;
+    let ep = api
+        .post(
+            "/v1/libraries/{id}/episodes",
+            &["qheads"],
+            json!({"observation": [0.5, -0.5], "discount": horizon(10)}),
+        )
+        .expect(201)
+        .await;
+    let id = ep.json["episode"].as_str().unwrap().to_string();
+    api.post(
+        "/v1/episodes/{id}/step",
+        &[&id],
+        json!({"observation": [0.4, -0.4]}),
+    )
+    .expect(200)
+    .await;
+    api.post(
+        "/v1/libraries/{id}/rollout",
+        &["mlp"],
+        json!({"state": 0, "discount": horizon(20)}),
+    )
+    .expect(422)
+    .await;
 }
 
 async fn health(api: &Api) {
@@ -1462,10 +1619,13 @@ async fn timeline(api: &Api, summary: &Value) {
         .query(&[("state", "0,0"), ("policy", policy)])
         .expect(404)
         .await;
+    // POST is the form of model libraries (observations): a tabular library refuses it.
     api.call(Method::POST, path, &[LIB])
         .json(json!({}))
-        .expect(405)
+        .invalid_by_schema()
+        .expect(422)
         .await;
+    api.call(Method::DELETE, path, &[LIB]).expect(405).await;
 }
 
 async fn episodes(api: &Api, summary: &Value) {

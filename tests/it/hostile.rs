@@ -255,7 +255,7 @@ fn judge(t: &mut Tally, what: &str, status: u16, ct: &str, body: &[u8]) {
             fail(format!("{status} with content type {ct:?}"));
         }
         let p: Value = serde_json::from_slice(body).unwrap_or(Value::Null);
-        if !p["detail"].as_str().is_some_and(|d| !d.is_empty()) {
+        if p["detail"].as_str().is_none_or(|d| d.is_empty()) {
             fail(format!(
                 "{status} without a detail: {}",
                 String::from_utf8_lossy(body)
@@ -475,5 +475,92 @@ async fn hostile_requests_never_hurt() {
     assert!(
         !metrics.contains("status=\"5"),
         "the metrics count a 5xx:\n{metrics}"
+    );
+}
+
+/// The routes of value heads and model libraries under the same storm: mutated, truncated
+/// and mistyped bodies to `POST /v1/weights`, `/v1/decide`, `/v1/decide/batch` and to every
+/// route of a model library; none gets a 5xx, and a good request answers as before.
+#[tokio::test(flavor = "multi_thread")]
+async fn hostile_requests_to_heads_and_models_never_hurt() {
+    let app = crate::models::spawn_models().await;
+    let obs = json!([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]);
+    let gammas = json!([0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99, 0.999]);
+    let spec = json!({"kind": "horizon", "steps": 12});
+    let started = app
+        .post(
+            "/v1/libraries/mlp/episodes",
+            &json!({"observation": obs, "discount": spec}),
+        )
+        .await;
+    assert_eq!(started.status, 201, "{}", started.text);
+    let episode = started.json()["episode"]
+        .as_str()
+        .expect("an id")
+        .to_string();
+    let good = json!({"observation": obs, "discount": spec, "k": 2, "id": [1]});
+    let before = app.post("/v1/libraries/mlp/decide", &good).await.text;
+    let endpoints = Arc::new(vec![
+        (
+            "/v1/weights".to_string(),
+            json!({"gammas": gammas, "discount": spec, "precision": 1e-4, "k": 1, "horizon": 64}),
+        ),
+        (
+            "/v1/decide".to_string(),
+            json!({"gammas": gammas, "discount": spec, "precision": 1e-4, "values": [[1, 1, 1, 1, 1, 1, 1, 1], [0, 0, 0, 0.1, 0.5, 1, 2, 3]], "names": ["a", "b"], "id": 4}),
+        ),
+        (
+            "/v1/decide/batch".to_string(),
+            json!({"gammas": gammas, "discount": spec, "precision": 1e-4, "values": [[[1, 1, 1, 1, 1, 1, 1, 1]], [[0, 0, 0, 0.1, 0.5, 1, 2, 3]]]}),
+        ),
+        ("/v1/libraries/mlp/decide".to_string(), good.clone()),
+        (
+            "/v1/libraries/qheads/decide/batch".to_string(),
+            json!({"requests": [{"observation": [0.1, 0.2], "discount": spec}, {"observation": [1, 2], "discount": spec, "k": 1}]}),
+        ),
+        (
+            "/v1/libraries/mlp/timeline".to_string(),
+            json!({"observation": obs, "policy": "p1", "k": 2, "points": 9}),
+        ),
+        (
+            "/v1/libraries/mlp/episodes".to_string(),
+            json!({"observation": obs, "discount": spec}),
+        ),
+        (
+            format!("/v1/episodes/{episode}/step"),
+            json!({"observation": obs}),
+        ),
+    ]);
+    let per_worker = 4_800usize.div_ceil(WORKERS);
+    let mut tasks = Vec::new();
+    for w in 0..WORKERS {
+        tasks.push(tokio::spawn(worker(
+            app.base.clone(),
+            Arc::clone(&endpoints),
+            SEED ^ 0xABCD ^ (w as u64).wrapping_mul(0x9E37_79B9),
+            per_worker,
+        )));
+    }
+    let mut total = Tally::default();
+    for task in tasks {
+        let t = task.await.expect("a worker");
+        for (s, n) in t.by_status {
+            *total.by_status.entry(s).or_default() += n;
+        }
+        total.failures.extend(t.failures);
+        total.transport_errors += t.transport_errors;
+    }
+    eprintln!("heads and models: statuses {:?}", total.by_status);
+    assert!(
+        total.failures.is_empty(),
+        "{} bad answers, e.g.:\n{}",
+        total.failures.len(),
+        total.failures.join("\n")
+    );
+    assert_eq!(total.transport_errors, 0, "requests without an answer");
+    assert!(total.by_status.contains_key(&200) && total.by_status.contains_key(&422));
+    assert_eq!(
+        app.post("/v1/libraries/mlp/decide", &good).await.text,
+        before
     );
 }

@@ -350,6 +350,7 @@ fn decision_writer_matches_serde() {
                 k: post(1000),
                 chosen,
                 values: values.clone(),
+                error_bound: None,
             };
             check(1, &d, None);
             checked += 1;

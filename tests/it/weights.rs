@@ -358,7 +358,7 @@ fn f_direct(d: &Discount, x: f64) -> f64 {
             }
         }
         Discount::Window { from, to, deadline } => {
-            let inside = x > *from && to.map_or(true, |b| x <= b);
+            let inside = x > *from && to.is_none_or(|b| x <= b);
             if inside {
                 cut(deadline)
             } else {

@@ -6,7 +6,8 @@ use crate::server::decision::{
     check_id, decide_at, json_response, resolve_k, resolve_state, resolve_subset, write_decision,
 };
 use crate::server::error::ApiError;
-use crate::server::extract::{JsonBody, JsonBytes, PathParam};
+use crate::server::extract::{JsonBytes, PathParam};
+use crate::server::observations::{self, table_body};
 use crate::server::state::AppState;
 use axum::extract::State;
 use axum::response::Response;
@@ -28,13 +29,17 @@ pub struct DecideRequest {
     id: Option<Box<RawValue>>,
 }
 
-/// `POST /v1/libraries/{id}/decide`.
+/// `POST /v1/libraries/{id}/decide` (an observation on a model library).
 pub async fn decide(
     State(state): State<AppState>,
     PathParam(id): PathParam<String>,
-    JsonBody(req): JsonBody<DecideRequest>,
+    JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
+    if let Some(model) = state.model(&id)? {
+        return Ok(json_response(observations::decide(&state, &model, &bytes)?));
+    }
     let loaded = state.library(&id)?;
+    let req: DecideRequest = table_body(&bytes, &id)?;
     if let Some(id) = &req.id {
         check_id(id)?;
     }
@@ -59,6 +64,17 @@ pub async fn batch(
     PathParam(id): PathParam<String>,
     JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
+    if let Some(model) = state.model(&id)? {
+        let body = if bytes.len() >= BLOCKING_BATCH_BYTES {
+            let st = state.clone();
+            tokio::task::spawn_blocking(move || observations::batch(&st, &model, &bytes))
+                .await
+                .map_err(|e| ApiError::Internal(format!("batch task failed: {e}")))??
+        } else {
+            observations::batch(&state, &model, &bytes)?
+        };
+        return Ok(json_response(body));
+    }
     let loaded = state.library(&id)?;
     let body = if bytes.len() >= BLOCKING_BATCH_BYTES {
         let st = state.clone();

@@ -5,9 +5,11 @@ use crate::decision::Decision;
 use crate::decision::{write_str, write_u64};
 use crate::maths::discount::Discount;
 use crate::server::decision::{decide_at, json_response, resolve_k, resolve_state, write_decision};
+use crate::server::episode_table::Held;
 use crate::server::error::ApiError;
-use crate::server::extract::{JsonBody, PathParam};
+use crate::server::extract::{JsonBytes, PathParam};
 use crate::server::ids::random_id;
+use crate::server::observations::{self, table_body};
 use crate::server::registry::LoadedLibrary;
 use crate::server::state::AppState;
 use axum::extract::State;
@@ -47,13 +49,29 @@ fn episode_body(episode: &str, t: u64, loaded: &LoadedLibrary, s: usize, d: &Dec
     out
 }
 
-/// `POST /v1/libraries/{id}/episodes` → 201.
+/// `POST /v1/libraries/{id}/episodes` → 201 (an observation on a model library).
 pub async fn start(
     State(state): State<AppState>,
     PathParam(id): PathParam<String>,
-    JsonBody(req): JsonBody<StartRequest>,
+    JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
+    if let Some(model) = state.model(&id)? {
+        let first = observations::start_episode(&state, &model, &bytes)?;
+        let episode = random_id();
+        let k =
+            crate::maths::discount::Order::Post(crate::maths::discount::PostK::saturating(first.k));
+        if !state.episodes().start_on(
+            episode.clone(),
+            Held::Model(Arc::clone(&model)),
+            first.discount.clone(),
+            k,
+        ) {
+            return Err(ApiError::EpisodesFull);
+        }
+        return Ok((StatusCode::CREATED, json_response(first.body(&episode))).into_response());
+    }
     let loaded = state.library(&id)?;
+    let req: StartRequest = table_body(&bytes, &id)?;
     let lib = loaded.lib();
     let s = resolve_state(lib, &req.state)?;
     let discount = Discount::from_json(&req.discount, "discount")?;
@@ -70,16 +88,29 @@ pub async fn start(
     Ok((StatusCode::CREATED, json_response(body)).into_response())
 }
 
-/// `POST /v1/episodes/{id}/step`.
+/// `POST /v1/episodes/{id}/step` (an observation for an episode on a model library).
 pub async fn step(
     State(state): State<AppState>,
     PathParam(id): PathParam<String>,
-    JsonBody(req): JsonBody<StepRequest>,
+    JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
     let episodes = state.episodes();
-    let loaded = episodes
-        .library_of(&id)
+    let held = episodes
+        .held_by(&id)
         .ok_or_else(|| ApiError::UnknownEpisode(id.clone()))?;
+    let loaded = match held {
+        Held::Table(loaded) => loaded,
+        Held::Model(model) => {
+            // A bad observation is refused before the clock moves.
+            let obs = observations::step_observation(&model, &bytes)?;
+            let (t, discount, k) = episodes
+                .advance(&id)
+                .ok_or_else(|| ApiError::UnknownEpisode(id.clone()))?;
+            let body = observations::step_episode(&state, &model, &id, t, &obs, discount, k)?;
+            return Ok(json_response(body));
+        }
+    };
+    let req: StepRequest = table_body(&bytes, loaded.id())?;
     // A bad state is refused before the clock moves, so a retry is harmless.
     let s = resolve_state(loaded.lib(), &req.state)?;
     let (t, discount, k) = episodes

@@ -17,7 +17,8 @@ pub async fn readyz(State(state): State<AppState>) -> Result<Json<Value>, ApiErr
     if !state.is_ready() {
         return Err(ApiError::NotReady);
     }
-    let n = state.registry().libraries().len();
+    let registry = state.registry();
+    let n = registry.libraries().len() + registry.models().len();
     Ok(Json(json!({"status": "ready", "libraries": n})))
 }
 

@@ -3,10 +3,13 @@
 
 use crate::decision::KJson;
 use crate::maths::discount::Order;
+use crate::model::HeadsKind;
 use crate::server::decision::check_k;
+use crate::server::decision::json_response;
 use crate::server::error::ApiError;
-use crate::server::extract::{PathParam, QueryParams};
-use crate::server::registry::LoadedLibrary;
+use crate::server::extract::{JsonBytes, PathParam, QueryParams};
+use crate::server::observations;
+use crate::server::registry::{LoadedLibrary, LoadedModel};
 use crate::server::state::AppState;
 use axum::extract::State;
 use axum::response::{IntoResponse, Response};
@@ -51,9 +54,57 @@ fn summary(l: &LoadedLibrary) -> Summary<'_> {
     }
 }
 
+/// A model library summary (reference §7.1).
+#[derive(Debug, Serialize)]
+pub struct ModelSummary<'a> {
+    id: &'a str,
+    name: &'a str,
+    observation_size: usize,
+    heads: &'static str,
+    policies: &'a [String],
+    actions: &'a [String],
+    gammas: usize,
+    horizon: usize,
+    precision: f64,
+    timeline_source: &'static str,
+    has_model: bool,
+    default_k: u32,
+    max_k: u32,
+}
+
+fn model_summary(l: &LoadedModel) -> ModelSummary<'_> {
+    let m = l.model();
+    ModelSummary {
+        id: l.id(),
+        name: m.name(),
+        observation_size: m.observation_size(),
+        heads: match m.kind() {
+            HeadsKind::Policies => "policies",
+            HeadsKind::Actions => "actions",
+        },
+        policies: m.rows(),
+        actions: m.action_names(),
+        gammas: m.grid().gammas().len(),
+        horizon: m.grid().horizon(),
+        precision: m.grid().precision(),
+        timeline_source: "network",
+        has_model: false,
+        default_k: m.default_k(),
+        max_k: m.grid().max_k(),
+    }
+}
+
+/// A summary of either kind of library.
+#[derive(Serialize)]
+#[serde(untagged)]
+enum AnySummary<'a> {
+    Table(Summary<'a>),
+    Model(ModelSummary<'a>),
+}
+
 #[derive(Serialize)]
 struct List<'a> {
-    libraries: Vec<Summary<'a>>,
+    libraries: Vec<AnySummary<'a>>,
 }
 
 /// `GET /v1/libraries`.
@@ -62,7 +113,19 @@ pub async fn list(State(state): State<AppState>) -> Result<Response, ApiError> {
         return Err(ApiError::NotReady);
     }
     let registry = state.registry();
-    let libraries: Vec<Summary<'_>> = registry.libraries().iter().map(|l| summary(l)).collect();
+    let mut libraries: Vec<(&str, AnySummary<'_>)> = registry
+        .libraries()
+        .iter()
+        .map(|l| (l.id(), AnySummary::Table(summary(l))))
+        .chain(
+            registry
+                .models()
+                .iter()
+                .map(|l| (l.id(), AnySummary::Model(model_summary(l)))),
+        )
+        .collect();
+    libraries.sort_by(|a, b| a.0.cmp(b.0));
+    let libraries = libraries.into_iter().map(|(_, s)| s).collect();
     Ok(Json(List { libraries }).into_response())
 }
 
@@ -71,8 +134,36 @@ pub async fn get(
     State(state): State<AppState>,
     PathParam(id): PathParam<String>,
 ) -> Result<Response, ApiError> {
+    if let Some(model) = state.model(&id)? {
+        return Ok(Json(model_summary(&model)).into_response());
+    }
     let loaded = state.library(&id)?;
     Ok(Json(summary(&loaded)).into_response())
+}
+
+/// `POST /v1/libraries/{id}/timeline`: a row's Post-k timeline at an
+/// observation, on a model library (a tabular library's timeline is the
+/// `GET` form, at a state).
+pub async fn timeline_at_observation(
+    State(state): State<AppState>,
+    PathParam(id): PathParam<String>,
+    JsonBytes(bytes): JsonBytes,
+) -> Result<Response, ApiError> {
+    match state.model(&id)? {
+        Some(model) => Ok(json_response(observations::timeline(
+            &model,
+            &bytes,
+            TIMELINE_POINTS,
+            DEFAULT_TIMELINE_POINTS,
+        )?)),
+        None => {
+            state.library(&id)?;
+            Err(ApiError::invalid(
+                "observation",
+                format!("library {id:?} is a tabular library: its timelines are read at a state, GET /v1/libraries/{id}/timeline?state=S&policy=P (POST with an observation is for model libraries)"),
+            ))
+        }
+    }
 }
 
 /// The timeline query.
@@ -110,6 +201,12 @@ pub async fn timeline(
     PathParam(id): PathParam<String>,
     QueryParams(q): QueryParams<TimelineQuery>,
 ) -> Result<Response, ApiError> {
+    if state.model(&id)?.is_some() {
+        return Err(ApiError::invalid(
+            "state",
+            format!("library {id:?} is a model library: POST /v1/libraries/{id}/timeline with {{\"observation\", \"policy\"}} (it has no states)"),
+        ));
+    }
     let loaded = state.library(&id)?;
     let lib = loaded.lib();
     let s = lib

@@ -5,6 +5,7 @@
 pub mod admin;
 pub mod decide;
 pub mod episodes;
+pub mod heads;
 pub mod health;
 pub mod libraries;
 pub mod metrics;

@@ -6,7 +6,8 @@ use crate::maths::discount::{Discount, Order};
 use crate::maths::rng::SplitMix64;
 use crate::server::decision::{decide_at, resolve_k, resolve_state};
 use crate::server::error::ApiError;
-use crate::server::extract::{JsonBody, PathParam};
+use crate::server::extract::{JsonBytes, PathParam};
+use crate::server::observations::table_body;
 use crate::server::registry::LoadedLibrary;
 use crate::server::state::AppState;
 use axum::extract::State;
@@ -62,9 +63,16 @@ fn default_steps(discount: &Discount, horizon: usize) -> u64 {
 pub async fn rollout(
     State(state): State<AppState>,
     PathParam(id): PathParam<String>,
-    JsonBody(req): JsonBody<RolloutRequest>,
+    JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
+    if state.model(&id)?.is_some() {
+        return Err(ApiError::invalid(
+            "",
+            format!("library {id:?} is a model library: its network answers for observations of an environment the server does not have, so it cannot run rollouts; step an episode (POST /v1/libraries/{id}/episodes, then POST /v1/episodes/{{episode}}/step) with the observations your environment gives"),
+        ));
+    }
     let loaded = state.library(&id)?;
+    let req: RolloutRequest = table_body(&bytes, &id)?;
     let lib = loaded.lib();
     if lib.model().is_none() {
         return Err(ApiError::invalid(

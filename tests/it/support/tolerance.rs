@@ -41,3 +41,9 @@ pub const TARGET_AGREEMENT: f64 = 0.95;
 /// Slack of the tie rule of reference §4: values within
 /// `TIE_RELATIVE · (1 + |largest|)` of the largest are tied.
 pub const TIE_RELATIVE: f64 = 1e-9;
+
+/// tract's outputs against onnxruntime's (the vectors of
+/// `tests/data/models/oracle/`, computed by onnxruntime): relative to
+/// max(|x|, 1). Two f32 runtimes summing in different orders differ by a
+/// few units in the last place (about 1e-7) per layer.
+pub const ONNX_RELATIVE: f64 = 1e-5;

@@ -1,0 +1,284 @@
+//! A model library's network, run with tract (`tract-onnx`, pure Rust):
+//! read, typed and optimised once at load with a symbolic batch dimension
+//! `N`, its input and outputs checked against the manifest, probed once for
+//! finite outputs; then run on a batch of observations per request.
+
+use crate::maths::policy::Action;
+use tract_onnx::prelude::*;
+
+/// What a policy-heads network's `actions` output holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActionsOutput {
+    /// `[N, p]`: each policy's action index (any integer or float type,
+    /// read as an integer).
+    Indices,
+    /// `[N, p, A]`: a score per action; the largest is the action (the
+    /// lowest index on a tie).
+    Scores(usize),
+}
+
+/// A checked, optimised network.
+pub struct Network {
+    plan: Arc<TypedRunnableModel>,
+    d: usize,
+    p: usize,
+    m: usize,
+    n_actions: usize,
+    actions: Option<ActionsOutput>,
+}
+
+impl std::fmt::Debug for Network {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Network")
+            .field("observation_size", &self.d)
+            .field("rows", &self.p)
+            .field("heads", &self.m)
+            .field("actions", &self.actions)
+            .finish()
+    }
+}
+
+/// The network's outputs for a batch of observations.
+#[derive(Debug, Clone)]
+pub struct Outputs {
+    n: usize,
+    row_len: usize,
+    values: Vec<f32>,
+    actions: Vec<Action>,
+}
+
+impl Outputs {
+    /// How many observations.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Observation i's heads: p rows of m, row after row.
+    pub fn values(&self, i: usize) -> &[f32] {
+        let start = i * self.row_len;
+        self.values.get(start..start + self.row_len).unwrap_or(&[])
+    }
+
+    /// Observation i's policies' actions (empty without an actions output).
+    pub fn actions(&self, i: usize, p: usize) -> &[Action] {
+        self.actions.get(i * p..(i + 1) * p).unwrap_or(&[])
+    }
+}
+
+/// The concrete size of a dimension, if it has one.
+fn concrete(d: &TDim) -> Option<usize> {
+    d.as_i64().and_then(|x| usize::try_from(x).ok())
+}
+
+fn shape_text(dims: &[TDim]) -> String {
+    let parts: Vec<String> = dims.iter().map(ToString::to_string).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+impl Network {
+    /// Reads the ONNX file at `path`, checks it against the manifest
+    /// (`input` its one input, of `d` numbers per observation; `values` an
+    /// output `[N, p, m]` or `[N, p·m]` of f32; `actions`, if named, an
+    /// output `[N, p]` or `[N, p, n_actions]`), optimises it for any batch
+    /// size and runs it once on a probe batch (zeros, ones), whose outputs
+    /// must be finite.
+    ///
+    /// # Errors
+    /// What does not match, or does not load, in words.
+    #[allow(clippy::too_many_arguments)]
+    pub fn load(
+        path: &std::path::Path,
+        input: &str,
+        d: usize,
+        values: &str,
+        actions: Option<&str>,
+        p: usize,
+        m: usize,
+        n_actions: usize,
+    ) -> Result<Network, String> {
+        let mut model = tract_onnx::onnx()
+            .model_for_path(path)
+            .map_err(|e| format!("not an ONNX network tract can read: {e:#}"))?;
+        let inputs = model.input_outlets().map_err(|e| e.to_string())?.to_vec();
+        if inputs.len() != 1 {
+            return Err(format!(
+                "the network has {} inputs; a model library's network takes one, the observations",
+                inputs.len()
+            ));
+        }
+        let in_name = model.node(inputs[0].node).name.clone();
+        if in_name != input {
+            return Err(format!(
+                "input: the network's input is {in_name:?}, not {input:?}"
+            ));
+        }
+        let n = model.sym("N");
+        model
+            .set_input_fact(
+                0,
+                InferenceFact::dt_shape(f32::datum_type(), [TDim::from(n.clone()), d.to_dim()]),
+            )
+            .map_err(|e| format!("input {input:?}: {e:#}"))?;
+        let mut wanted = vec![values.to_string()];
+        wanted.extend(actions.map(str::to_string));
+        model
+            .select_outputs_by_name(&wanted)
+            .map_err(|e| format!("outputs {wanted:?}: not outputs of the network ({e})"))?;
+        let typed = model.into_optimized().map_err(|e| {
+            format!("the network does not take input {input:?} of shape [N, {d}] (f32): {e:#}")
+        })?;
+        let batch = TDim::from(n);
+        let fact = |i: usize| {
+            typed
+                .output_fact(i)
+                .map(|f| (f.datum_type, f.shape.dims().to_vec()))
+                .map_err(|e| e.to_string())
+        };
+        let (dt, dims) = fact(0)?;
+        let values_ok = match dims.as_slice() {
+            [b, a] => *b == batch && concrete(a) == Some(p * m),
+            [b, a, c] => *b == batch && concrete(a) == Some(p) && concrete(c) == Some(m),
+            _ => false,
+        };
+        if !values_ok || dt != f32::datum_type() {
+            return Err(format!(
+                "values: output {values:?} is {dt:?} of shape {}, expected f32 of shape [N, {p}, {m}] or [N, {}] ({p} rows of {m} heads)",
+                shape_text(&dims),
+                p * m
+            ));
+        }
+        let actions_kind = match actions {
+            None => None,
+            Some(name) => {
+                let (dt, dims) = fact(1)?;
+                match dims.as_slice() {
+                    [b, a] if *b == batch && concrete(a) == Some(p) => Some(ActionsOutput::Indices),
+                    [b, a, c]
+                        if *b == batch
+                            && concrete(a) == Some(p)
+                            && concrete(c) == Some(n_actions)
+                            && dt.is_float() =>
+                    {
+                        Some(ActionsOutput::Scores(n_actions))
+                    }
+                    _ => {
+                        return Err(format!(
+                            "actions: output {name:?} is {dt:?} of shape {}, expected [N, {p}] (action indices) or [N, {p}, {n_actions}] (float scores, one per action name)",
+                            shape_text(&dims)
+                        ))
+                    }
+                }
+            }
+        };
+        let plan = typed
+            .into_runnable()
+            .map_err(|e| format!("the network cannot be planned: {e:#}"))?;
+        let network = Network {
+            plan,
+            d,
+            p,
+            m,
+            n_actions,
+            actions: actions_kind,
+        };
+        let mut probe = vec![0.0f32; d];
+        probe.resize(2 * d, 1.0f32);
+        let out = network
+            .run(&probe, 2)
+            .map_err(|e| format!("the network fails on a probe input: {e}"))?;
+        for (i, what) in ["all zeros", "all ones"].iter().enumerate() {
+            if let Some(j) = out.values(i).iter().position(|v| !v.is_finite()) {
+                return Err(format!(
+                    "values: output {values:?} is not finite on the probe input {what} (head {}, row {}: {})",
+                    j % m,
+                    j / m,
+                    out.values(i)[j]
+                ));
+            }
+        }
+        Ok(network)
+    }
+
+    /// The actions output, if the network has one.
+    pub fn actions(&self) -> Option<ActionsOutput> {
+        self.actions
+    }
+
+    /// Runs the network on `n` observations (`n · d` numbers).
+    ///
+    /// # Errors
+    /// A wrong number of inputs, or a failure of the network.
+    pub fn run(&self, observations: &[f32], n: usize) -> Result<Outputs, String> {
+        if observations.len() != n * self.d {
+            return Err(format!(
+                "{} numbers for {n} observations of {}",
+                observations.len(),
+                self.d
+            ));
+        }
+        let input = Tensor::from_shape(&[n, self.d], observations).map_err(|e| e.to_string())?;
+        let out = self
+            .plan
+            .run(tvec!(input.into_tvalue()))
+            .map_err(|e| format!("{e:#}"))?;
+        let row_len = self.p * self.m;
+        let values: Vec<f32> = out
+            .first()
+            .ok_or("the network gave no output")?
+            .to_plain_array_view::<f32>()
+            .map_err(|e| e.to_string())?
+            .iter()
+            .copied()
+            .collect();
+        if values.len() != n * row_len {
+            return Err(format!(
+                "the network gave {} values for {n} observations of {row_len}",
+                values.len()
+            ));
+        }
+        let actions = match (self.actions, out.get(1)) {
+            (None, _) | (_, None) => Vec::new(),
+            (Some(ActionsOutput::Indices), Some(t)) => {
+                let idx = t.cast_to::<i64>().map_err(|e| e.to_string())?;
+                let view = idx
+                    .to_plain_array_view::<i64>()
+                    .map_err(|e| e.to_string())?;
+                view.iter()
+                    .map(|&a| match usize::try_from(a) {
+                        Ok(a) if a < self.n_actions => Action::Det(a),
+                        _ => Action::None,
+                    })
+                    .collect()
+            }
+            (Some(ActionsOutput::Scores(a)), Some(t)) => {
+                let scores = t.cast_to::<f32>().map_err(|e| e.to_string())?;
+                let view = scores
+                    .to_plain_array_view::<f32>()
+                    .map_err(|e| e.to_string())?;
+                let flat: Vec<f32> = view.iter().copied().collect();
+                flat.chunks_exact(a.max(1))
+                    .map(|s| {
+                        let mut best: Option<(usize, f32)> = None;
+                        for (i, &x) in s.iter().enumerate() {
+                            if x.is_finite() && best.is_none_or(|(_, b)| x > b) {
+                                best = Some((i, x));
+                            }
+                        }
+                        best.map_or(Action::None, |(i, _)| Action::Det(i))
+                    })
+                    .collect()
+            }
+        };
+        Ok(Outputs {
+            n,
+            row_len,
+            values,
+            actions,
+        })
+    }
+}
