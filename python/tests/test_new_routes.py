@@ -113,18 +113,21 @@ def test_observations_reach_the_server(server: Server, client: fechner.Client) -
         assert e.value.status in (400, 422) and "observation" in e.value.detail
 
 
+REPO = Path(__file__).resolve().parents[2]
+MODEL_LIBRARIES = REPO / "tests" / "data" / "models"
+
+
 def test_model_library_decisions(start_server) -> None:  # type: ignore[no-untyped-def]
-    """Against a model library named by ``FECHNER_TEST_MODEL_LIBRARY=DIR:ID`` (a library
-    directory holding a model library, and its id)."""
-    where = os.environ.get("FECHNER_TEST_MODEL_LIBRARY")
-    if not where:
-        pytest.skip("no model library to decide with: set FECHNER_TEST_MODEL_LIBRARY=DIR:ID")
+    """Against a model library: ``FECHNER_TEST_MODEL_LIBRARY=DIR:ID`` (a library directory
+    holding a model library, and its id), by default the repository's test model library
+    ``tests/data/models`` (id ``mlp``)."""
+    where = os.environ.get("FECHNER_TEST_MODEL_LIBRARY") or f"{MODEL_LIBRARIES}:mlp"
     directory, lib = where.rsplit(":", 1)
     s: Server = start_server(policies=Path(directory))
     s.require("POST", "/v1/libraries/{id}/timeline")
     with s.client() as c:
         summary = c.library(lib)
-        d_obs = int(summary.raw.get("observation_dim", summary.raw.get("observations", 4)))
+        d_obs = int(summary.raw["observation_size"])
         obs = np.linspace(0.0, 1.0, 4 * d_obs).reshape(4, d_obs)
         batch = c.decide_batch(lib, obs, fechner.horizon(20))
         assert batch.decisions() == [c.decide(lib, row, fechner.horizon(20)) for row in obs]
@@ -132,6 +135,9 @@ def test_model_library_decisions(start_server) -> None:  # type: ignore[no-untyp
         assert t.tau.shape == t.g.shape
         with c.episode(lib, obs[0], fechner.horizon(20)) as ep:
             assert ep.step(obs[1]) == c.decide(lib, obs[1], fechner.horizon(19))
+        d = c.decide(lib, obs[0], fechner.horizon(20))
+        assert d.index is not None and d.policy == summary.policies[d.index]
+        assert d.error_bound is not None and d.error_bound >= 0
 
 
 def test_transitions_feed_a_learning_library(start_server) -> None:  # type: ignore[no-untyped-def]

@@ -144,12 +144,19 @@ class Decision:
     """The request's ``id``, when it had one."""
     version: int | None = None
     """The library's version, for libraries that learn online."""
+    index: int | None = None
+    """The chosen row's index, for a decision over an observation (model libraries)."""
+    error_bound: float | None = None
+    """How far each value may be off, as a fraction of the timeline's total ``Σ|g|``, for
+    values from samples alone (Laplace-only and model libraries); None for exact ones."""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> Decision:
         """Reads the service's JSON form."""
         return cls(
+            index=_opt_int(d.get("index")),
+            error_bound=_opt_float(d.get("error_bound")),
             state=_opt_str(d.get("state")),
             policy=_opt_str(d.get("policy")),
             action=_opt_str(d.get("action")),
