@@ -37,7 +37,12 @@ struct Fields {
     state: Option<IgnoredAny>,
 }
 
+/// Which of `observation` and `state` an object body has (`None` for a
+/// body that is not a JSON object: a derived struct would read an array).
 fn fields(bytes: &[u8]) -> Option<Fields> {
+    if !bytes.trim_ascii_start().starts_with(b"{") {
+        return None;
+    }
     serde_json::from_slice::<Fields>(bytes).ok()
 }
 
@@ -48,8 +53,8 @@ fn fields(bytes: &[u8]) -> Option<Fields> {
 /// # Errors
 /// 400 for a body that is not JSON; 422 for the wrong shape.
 pub fn table_body<T: DeserializeOwned>(bytes: &[u8], id: &str) -> Result<T, ApiError> {
-    parse_json(bytes).map_err(|e| match fields(bytes) {
-        Some(f) if f.observation.is_some() => ApiError::invalid(
+    parse_json(bytes).map_err(|e| match (&e, fields(bytes)) {
+        (ApiError::Invalid(_), Some(f)) if f.observation.is_some() => ApiError::invalid(
             "observation",
             format!("library {id:?} is a tabular library: it takes \"state\" (a state label or index), not \"observation\" (model libraries take observations)"),
         ),
@@ -89,8 +94,10 @@ struct ObservationRequest<'a> {
 
 /// Parses a request on a model library: 422 for `state`.
 fn model_body<'a, T: Deserialize<'a>>(bytes: &'a [u8], model: &LoadedModel) -> Result<T, ApiError> {
-    parse_json(bytes).map_err(|e| match fields(bytes) {
-        Some(f) if f.state.is_some() && f.observation.is_none() => takes_observations(model),
+    parse_json(bytes).map_err(|e| match (&e, fields(bytes)) {
+        (ApiError::Invalid(_), Some(f)) if f.state.is_some() && f.observation.is_none() => {
+            takes_observations(model)
+        }
         _ => e,
     })
 }
