@@ -1649,7 +1649,7 @@ components:
 
     ObservationTimeline:
       type: object
-      required: [policy, k, tau, g]
+      required: [policy, k, tau, g, error_bound]
       additionalProperties: false
       properties:
         policy:
@@ -1669,6 +1669,8 @@ components:
           items:
             type: number
           description: The Post-k timeline at each `tau`.
+        error_bound:
+          $ref: '#/components/schemas/ErrorBound'
 
     ModelLibrarySummary:
       type: object
@@ -1823,6 +1825,13 @@ components:
           items:
             type: number
           description: The timeline at each `tau`.
+        error_bound:
+          description: |
+            Laplace-only libraries (Post-k timelines): every point of `g` is within
+            `error_bound · Σ_τ |g(τ)|` of g̃_k(τ*) for samples good to the library's precision
+            (the fit of Φ_k(·, τ*), its residual at every τ plus ε·Σ|c|; reference §7.10).
+          type: number
+          minimum: 0
 
     EpisodeCreateRequest:
       type: object

@@ -154,4 +154,17 @@ impl Grid {
         let error_bound = self.inverter.bound(&c, &f);
         Ok(Coefficients { c, error_bound })
     }
+
+    /// The coefficients of one point of the Post-k timeline, `g̃_k(τ*) ≈
+    /// Σ_j c_j V_j` (the fit of `Φ_k(·, τ*)`), and their error bound: the
+    /// residual at every τ = 1..H plus ε·Σ|c_j|, so that the point is within
+    /// `b·Σ_τ|g(τ)|` of `Σ_τ Φ_k(τ, τ*) g(τ)`.
+    pub fn timeline_coefficients(&self, k: u32, tau_star: f64) -> Coefficients {
+        let c = self.inverter.fit_timeline(k, tau_star);
+        let target: Vec<f64> = (1..=self.horizon())
+            .map(|t| super::weights::impulse_response(k, t as f64, tau_star))
+            .collect();
+        let error_bound = self.inverter.bound(&c, &target);
+        Coefficients { c, error_bound }
+    }
 }

@@ -753,13 +753,17 @@ pub fn timeline(
         write_f64(&mut out, *t);
     }
     out.extend_from_slice(b"],\"g\":[");
+    let mut bound = 0.0f64;
     for (i, &t) in taus.iter().enumerate() {
         if i > 0 {
             out.push(b',');
         }
-        let c = lib.grid().inverter().fit_timeline(k, t);
-        write_f64(&mut out, crate::maths::rows::dot(heads, &c));
+        let c = lib.grid().timeline_coefficients(k, t);
+        bound = bound.max(c.error_bound);
+        write_f64(&mut out, crate::maths::rows::dot(heads, &c.c));
     }
-    out.extend_from_slice(b"]}");
+    out.extend_from_slice(b"],\"error_bound\":");
+    write_f64(&mut out, bound);
+    out.push(b'}');
     Ok(out)
 }

@@ -473,3 +473,47 @@ async fn library_decisions_state_their_bound() {
         .json();
     assert!(exact.get("error_bound").is_none(), "{exact}");
 }
+
+/// A point of a Post-k timeline from samples, `Σ_j c_j V_j` with `c` from
+/// [`Grid::timeline_coefficients`], is within its error bound · Σ|g| of the
+/// exact `g̃_k(τ*)`, for random timelines, exact samples and noisy ones; the
+/// GET timeline of a Laplace-only library states that bound, an exact one none.
+#[tokio::test]
+async fn timeline_points_hold_to_their_bound() {
+    let mut rng = SplitMix64::new(11);
+    let (m, h, eps) = (32, 256, 1e-6);
+    let gammas = default_grid(m, h);
+    let grid = Grid::new(&gammas, h, eps).expect("grid");
+    for k in [1, 3, grid.max_k()] {
+        for tau_star in [1.0, 3.5, 17.0, 60.0, 200.0] {
+            let c = grid.timeline_coefficients(k, tau_star);
+            for _ in 0..20 {
+                let g = timeline(&mut rng, h);
+                let mass: f64 = g.iter().map(|x| x.abs()).sum();
+                let truth = fechner::maths::weights::post_timeline(k, &g, tau_star);
+                let v = samples(&gammas, &g);
+                let noisy: f64 = v
+                    .iter()
+                    .zip(&c.c)
+                    .map(|(a, b)| (a - eps * mass * b.signum()) * b)
+                    .sum();
+                assert!(
+                    (noisy - truth).abs() <= c.error_bound * mass + 1e-12 * (1.0 + mass),
+                    "k {k} τ* {tau_star}: {noisy} vs {truth}, bound {}",
+                    c.error_bound
+                );
+            }
+        }
+    }
+    let app = spawn_app().await;
+    let t = app
+        .get("/v1/libraries/laplace/timeline?state=a&policy=right&k=2&points=8")
+        .await
+        .json();
+    assert!(t["error_bound"].as_f64().is_some_and(|b| b > 0.0), "{t}");
+    let e = app
+        .get("/v1/libraries/demo/timeline?state=0,0&policy=A&k=2&points=8")
+        .await
+        .json();
+    assert!(e.get("error_bound").is_none(), "{e}");
+}

@@ -185,6 +185,10 @@ struct TimelineBody<'a> {
     k: KJson,
     tau: Taus,
     g: Vec<f64>,
+    /// Laplace-only libraries: every point is within this of the Post-k
+    /// timeline, as a fraction of Σ|g| (reference §7.10).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error_bound: Option<f64>,
 }
 
 /// τ of a timeline: the integers 1..=H for the exact one, τ* for Post-k.
@@ -220,13 +224,13 @@ pub async fn timeline(
         Some(text) => Order::parse(text).map_err(|e| ApiError::invalid("k", e.message))?,
     };
     let k = check_k(lib, k, "k")?;
-    let (tau, g) = match k {
+    let (tau, g, error_bound) = match k {
         Order::Exact => {
             let g = lib
                 .exact_timeline(s, p)
                 .ok_or_else(|| ApiError::invalid("k", "this library has no exact timelines"))?
                 .to_vec();
-            (Taus::Steps((1..=g.len()).collect()), g)
+            (Taus::Steps((1..=g.len()).collect()), g, None)
         }
         Order::Post(k) => {
             let n = q.points.unwrap_or(DEFAULT_TIMELINE_POINTS);
@@ -244,7 +248,12 @@ pub async fn timeline(
             let last = f64::from(n - 1);
             let tau: Vec<f64> = (0..n).map(|i| h.powf(f64::from(i) / last)).collect();
             let g = lib.post_timeline(s, p, k, &tau)?;
-            (Taus::Star(tau), g)
+            let bound = lib.grid().map(|grid| {
+                tau.iter()
+                    .map(|&t| grid.timeline_coefficients(k.get(), t).error_bound)
+                    .fold(0.0f64, f64::max)
+            });
+            (Taus::Star(tau), g, bound)
         }
     };
     let body = TimelineBody {
@@ -253,6 +262,7 @@ pub async fn timeline(
         k: KJson(k),
         tau,
         g,
+        error_bound,
     };
     Ok(Json(body).into_response())
 }
