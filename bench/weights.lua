@@ -7,11 +7,9 @@ for j = 0, m - 1 do
   local s = math.exp(math.log(4.0) + (math.log(1 / (4 * h)) - math.log(4.0)) * j / (m - 1))
   g[#g + 1] = string.format("%.17g", math.exp(-s))
 end
--- increasing γ
-local rev = {}
-for i = #g, 1, -1 do rev[#rev + 1] = g[i] end
+-- σ decreasing with j: γ increasing, as a grid must be.
 
 wrk.method = "POST"
 wrk.path = "/v1/weights"
 wrk.headers["content-type"] = "application/json"
-wrk.body = '{"gammas": [' .. table.concat(rev, ", ") .. '], "discount": {"kind": "horizon", "steps": 20}, "precision": 1e-6}'
+wrk.body = '{"gammas": [' .. table.concat(g, ", ") .. '], "discount": {"kind": "horizon", "steps": 20}, "precision": 1e-6}'

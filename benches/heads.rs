@@ -63,6 +63,16 @@ fn bench_weights(c: &mut Criterion) {
         .sample_size(10)
         .measurement_time(Duration::from_secs(20));
     let mut scale = 1.0;
+    group.bench_function("new_grid64_H1024_factorisation_only", |b| {
+        b.iter(|| {
+            scale *= 1.000_001;
+            let g: Vec<f64> = gammas.iter().map(|x| x.powf(scale)).collect();
+            let mut options = fechner::maths::inversion::DEFAULT_FIT;
+            options.precision = 1e-6;
+            fechner::maths::inversion::Inverter::new(black_box(&g), 1024, options)
+                .map(|i| i.nodes().len())
+        })
+    });
     group.bench_function("new_grid64_H1024_factorisation_and_max_k", |b| {
         b.iter(|| {
             scale *= 1.000_001;

@@ -340,36 +340,89 @@ impl Inverter {
     /// `(α, worst bound at α)` of [`Regularization::Auto`] at order k: the α
     /// of [`AUTO_ALPHAS`] whose worst bound over the test horizons is
     /// smallest (the first on a tie). One sweep: each horizon's target and
-    /// its projection on the singular vectors are computed once for all α
-    /// (the same numbers [`Inverter::worst_bound_with`] computes per α).
+    /// its projection on the singular vectors are computed once, and every
+    /// α's coefficients and residuals by two matrix products (the numbers of
+    /// [`Inverter::worst_bound_with`] up to the order of the sums).
     fn auto_choice(&self, k: u32) -> (f64, f64) {
-        let slot = self
-            .auto_alpha
-            .get(k as usize)
-            .or_else(|| self.auto_alpha.last());
-        let choose = || {
-            let mut worst = [0.0f64; AUTO_ALPHAS.len()];
-            for t in test_horizons(self.horizon) {
-                let at = horizon_weights_at(&self.nodes, k, t);
-                let n = self.nodes.len().min(at.len());
-                let projected = self.ut_w.columns(0, n) * DVector::from_column_slice(&at[..n]);
-                for (w, &a) in worst.iter_mut().zip(&AUTO_ALPHAS) {
-                    let c = self.filtered(Regularization::Tikhonov(a), projected.clone());
-                    *w = w.max(self.error_bound(&c, &at));
-                }
-            }
-            let mut best = (f64::INFINITY, AUTO_ALPHAS[0]);
-            for (&bound, &a) in worst.iter().zip(&AUTO_ALPHAS) {
-                if bound < best.0 {
-                    best = (bound, a);
-                }
-            }
-            (best.1, best.0)
+        let sweep = || {
+            self.sweep(k, None)
+                .unwrap_or((AUTO_ALPHAS[0], f64::INFINITY))
         };
-        match slot {
-            Some(cell) => *cell.get_or_init(choose),
-            None => choose(),
+        match self.auto_slot(k) {
+            Some(cell) => *cell.get_or_init(sweep),
+            None => sweep(),
         }
+    }
+
+    fn auto_slot(&self, k: u32) -> Option<&OnceLock<(f64, f64)>> {
+        self.auto_alpha
+            .get(k as usize)
+            .or_else(|| self.auto_alpha.last())
+    }
+
+    /// Whether order k passes [`Inverter::max_k`]'s test: the worst bound
+    /// over the test horizons, at the α of [`Regularization::Auto`], is at
+    /// most [`MAX_K_BOUND`]. The sweep stops as soon as every α is past the
+    /// bound (the answer is then no, whatever the remaining horizons give),
+    /// which is most of the orders a search for max_k tries.
+    fn passes(&self, k: u32) -> bool {
+        if self.options.regularization != Regularization::Auto {
+            return self.worst_bound(k) <= MAX_K_BOUND;
+        }
+        let slot = self.auto_slot(k);
+        if let Some(&(_, worst)) = slot.and_then(OnceLock::get) {
+            return worst <= MAX_K_BOUND;
+        }
+        match self.sweep(k, Some(MAX_K_BOUND)) {
+            None => false,
+            Some(choice) => {
+                let choice = slot.map_or(choice, |cell| *cell.get_or_init(|| choice));
+                choice.1 <= MAX_K_BOUND
+            }
+        }
+    }
+
+    /// The sweep of [`Inverter::auto_choice`]; `None` as soon as every α's
+    /// worst bound is above `give_up_above`.
+    fn sweep(&self, k: u32, give_up_above: Option<f64>) -> Option<(f64, f64)> {
+        // The Tikhonov filter of every candidate α on every singular value.
+        let filter = DMatrix::from_fn(self.s.len(), AUTO_ALPHAS.len(), |q, a| {
+            let (x, lambda) = (self.s[q], AUTO_ALPHAS[a] * self.s_max);
+            x / (x * x + lambda * lambda)
+        });
+        let mut worst = [0.0f64; AUTO_ALPHAS.len()];
+        for at in horizon_targets(self.horizon, k).iter() {
+            let n = self.nodes.len().min(at.len());
+            let projected = self.ut_w.columns(0, n) * DVector::from_column_slice(&at[..n]);
+            // Every α's coefficients and fit at once (matrix products
+            // rather than one matrix-vector product per α).
+            let mut y = filter.clone();
+            for (q, mut row) in y.row_iter_mut().enumerate() {
+                row *= projected[q];
+            }
+            let c = &self.v * y;
+            let fitted = &self.design * &c;
+            for (a, w) in worst.iter_mut().enumerate() {
+                let residual = fitted
+                    .column(a)
+                    .iter()
+                    .zip(at.iter())
+                    .map(|(f, w)| (f - w).abs())
+                    .fold(0.0f64, f64::max);
+                let gain: f64 = c.column(a).iter().map(|x| x.abs()).sum();
+                *w = w.max(residual + self.options.precision * gain);
+            }
+            if give_up_above.is_some_and(|limit| worst.iter().all(|&w| w > limit)) {
+                return None;
+            }
+        }
+        let mut best = (f64::INFINITY, AUTO_ALPHAS[0]);
+        for (&bound, &a) in worst.iter().zip(&AUTO_ALPHAS) {
+            if bound < best.0 {
+                best = (bound, a);
+            }
+        }
+        Some((best.1, best.0))
     }
 
     /// Coefficients for a weight vector over τ = 1..=H (`weights[τ − 1]`,
@@ -458,7 +511,7 @@ impl Inverter {
     ///
     /// The bound grows with k, so the search is by bisection.
     pub fn max_k(&self, cap: u32) -> u32 {
-        let passes = |k: u32| self.worst_bound(k) <= MAX_K_BOUND;
+        let passes = |k: u32| self.passes(k);
         if cap == 0 || !passes(1) {
             return 0;
         }
@@ -487,15 +540,52 @@ impl Inverter {
     }
 
     fn worst_bound_with(&self, k: u32, reg: Regularization) -> f64 {
-        test_horizons(self.horizon)
-            .into_iter()
-            .map(|t| {
-                let at = horizon_weights_at(&self.nodes, k, t);
-                let c = self.fit_with(reg, &at);
-                self.error_bound(&c, &at)
+        horizon_targets(self.horizon, k)
+            .iter()
+            .map(|at| {
+                let c = self.fit_with(reg, at);
+                self.error_bound(&c, at)
             })
             .fold(0.0f64, f64::max)
     }
+}
+
+/// Most `(H, k)` pairs whose test targets [`horizon_targets`] keeps.
+const TARGET_CACHE_ENTRIES: usize = 512;
+
+/// The test targets of [`Inverter::max_k`] over τ = 1..H at order k: for
+/// every horizon of [`test_horizons`], Lemma 1's weights at the fit's nodes.
+/// They depend on (H, k) alone, not on the grid, and are what a new grid's
+/// `max_k` spends most of its time on (Poisson tails at every node), so
+/// they are computed once per (H, k) and kept (at most
+/// [`TARGET_CACHE_ENTRIES`] pairs; the cache is emptied when full).
+pub fn horizon_targets(horizon: usize, k: u32) -> std::sync::Arc<Vec<Vec<f64>>> {
+    use std::collections::HashMap;
+    use std::sync::{Arc, Mutex};
+    type Targets = Mutex<HashMap<(usize, u32), Arc<Vec<Vec<f64>>>>>;
+    static CACHE: OnceLock<Targets> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    if let Some(t) = cache
+        .lock()
+        .ok()
+        .and_then(|c| c.get(&(horizon, k)).cloned())
+    {
+        return t;
+    }
+    let nodes = fit_nodes(horizon);
+    let targets: Arc<Vec<Vec<f64>>> = Arc::new(
+        test_horizons(horizon)
+            .into_iter()
+            .map(|t| horizon_weights_at(&nodes, k, t))
+            .collect(),
+    );
+    if let Ok(mut c) = cache.lock() {
+        if c.len() >= TARGET_CACHE_ENTRIES {
+            c.clear();
+        }
+        c.insert((horizon, k), Arc::clone(&targets));
+    }
+    targets
 }
 
 /// The horizons `T = 1.25^i ≤ H` that [`Inverter::max_k`] tests.

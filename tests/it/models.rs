@@ -70,6 +70,7 @@ fn tract_agrees_with_onnxruntime() {
                 worst = worst.max(err);
             }
         }
+        eprintln!("{name}: tract vs onnxruntime, largest relative difference {worst:.1e}");
         assert!(
             worst <= ONNX_RELATIVE,
             "{name}: tract vs onnxruntime {worst:e}"
