@@ -460,7 +460,12 @@ pub fn batch(state: &AppState, model: &LoadedModel, bytes: &[u8]) -> Result<Vec<
         items.push(item);
     }
     let rows = obs.len() / d_obs.max(1);
-    let outputs = run(model, &obs, rows)?;
+    // Nothing to run when no item is valid (an empty batch included).
+    let outputs = if rows > 0 {
+        Some(run(model, &obs, rows)?)
+    } else {
+        None
+    };
     let mut d = Decision::with_capacity(
         Order::Post(PostK::saturating(lib.default_k())),
         lib.rows().len(),
@@ -477,9 +482,12 @@ pub fn batch(state: &AppState, model: &LoadedModel, bytes: &[u8]) -> Result<Vec<
             .as_ref()
             .map_err(Clone::clone)
             .and_then(|(row, k, w, sub)| {
+                let outputs = outputs.as_ref().ok_or_else(|| {
+                    ApiError::Internal("a valid item without a network run".into())
+                })?;
                 decide_at(
                     model,
-                    &outputs,
+                    outputs,
                     *row,
                     *k,
                     w,
@@ -491,7 +499,9 @@ pub fn batch(state: &AppState, model: &LoadedModel, bytes: &[u8]) -> Result<Vec<
             });
         match answered {
             Ok(row) => {
-                write(model, &outputs, row, &d, item.id, &mut out);
+                if let Some(outputs) = &outputs {
+                    write(model, outputs, row, &d, item.id, &mut out);
+                }
                 let slot = d.chosen.unwrap_or(lib.rows().len()).min(chosen.len() - 1);
                 chosen[slot] += 1;
             }

@@ -254,6 +254,23 @@ async fn requests_on_a_model_library() {
         }
     }
 
+    // A batch of no valid item (or none at all) runs no network and fails no request.
+    for requests in [
+        json!([]),
+        json!([{"observation": [1.0], "discount": horizon(5)}, 3]),
+    ] {
+        let r = app
+            .post(
+                "/v1/libraries/mlp/decide/batch",
+                &json!({"requests": requests}),
+            )
+            .await;
+        assert_eq!(r.status, 200, "{}", r.text);
+        assert!(r.json()["results"]
+            .as_array()
+            .is_some_and(|a| a.iter().all(|x| x.get("error").is_some())));
+    }
+
     // Q-heads: the chosen row is the action.
     let q = app
         .decide(
