@@ -23,6 +23,8 @@
 //! - [`learning`]: learning while serving: transitions checked and logged
 //!   (embedded redb, or NATS JetStream), count and TD estimators, snapshots,
 //!   and the versions they publish.
+//! - [`model`]: model libraries (`fechner.model/v1`): a network over
+//!   observations with one value head per γ, run with tract.
 //! - [`offline`]: making libraries and studying them: `fechner build`,
 //!   `fechner learn`, `fechner fidelity`.
 //! - [`figures`]: the paper's figures recomputed and drawn as SVG (`fechner figures`).
@@ -34,5 +36,6 @@ pub mod figures;
 pub mod learning;
 pub mod library;
 pub mod maths;
+pub mod model;
 pub mod offline;
 pub mod server;

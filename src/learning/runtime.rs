@@ -177,7 +177,7 @@ impl Applier {
                     self.base.apply(&mut self.estimate, t);
                     self.progress.sequence += 1;
                     let every = self.cadence.publish_every;
-                    if every > 0 && self.progress.sequence % every == 0 {
+                    if every > 0 && self.progress.sequence.is_multiple_of(every) {
                         let resume = if i + 1 == len {
                             (pos + 1, 0)
                         } else {

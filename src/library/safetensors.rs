@@ -18,7 +18,7 @@
 //! large tensor in parallel pieces, each checked finite as it arrives.
 
 use super::file::{horizon_of, RawDefaults};
-use super::{distribution, Laplace, Library, LibraryError, Numbers, Parts, FORMAT};
+use super::{distribution, laplace_grid, Library, LibraryError, Numbers, Parts, FORMAT};
 use crate::maths::policy::{Action, Policy};
 use crate::maths::InputError;
 use ::safetensors::tensor::{Metadata, TensorInfo};
@@ -370,7 +370,7 @@ fn from_tensors(metadata: &Metadata, data: &Data<'_>) -> Result<Library, String>
     let (laplace, read) = std::thread::scope(|scope| {
         let laplace = timelines_t
             .is_none()
-            .then(|| scope.spawn(|| Laplace::new(&gammas, horizon, precision)));
+            .then(|| scope.spawn(|| laplace_grid(&gammas, horizon, precision)));
         let read = read_arrays(data, values_t, actions_t, probs_t, timelines_t);
         let laplace = laplace.map(|h| {
             h.join()

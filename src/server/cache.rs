@@ -2,6 +2,7 @@
 //! computed once and shared by every request that asks for it.
 
 use crate::maths::discount::{Discount, Order};
+use crate::maths::InputError;
 use dashmap::DashMap;
 use std::hash::{Hash, Hasher};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -89,6 +90,43 @@ impl Hash for WeightKey {
     }
 }
 
+/// The weights of one key, and the error bound of the values they give
+/// (reference §2.8; `None` for exact timelines). Reads as its weights.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Weights {
+    weights: Vec<f64>,
+    error_bound: Option<f64>,
+}
+
+impl Weights {
+    /// `weights`, whose values are off by at most `error_bound · Σ|g|`.
+    pub fn new(weights: Vec<f64>, error_bound: Option<f64>) -> Weights {
+        Weights {
+            weights,
+            error_bound,
+        }
+    }
+
+    /// The error bound, as a fraction of the reward mass Σ|g|.
+    pub fn error_bound(&self) -> Option<f64> {
+        self.error_bound
+    }
+}
+
+impl std::ops::Deref for Weights {
+    type Target = [f64];
+
+    fn deref(&self) -> &[f64] {
+        &self.weights
+    }
+}
+
+impl From<Vec<f64>> for Weights {
+    fn from(weights: Vec<f64>) -> Weights {
+        Weights::new(weights, None)
+    }
+}
+
 /// The hasher of the caches: fast, and keyed per process (specs are the
 /// clients' to choose, so their hashes must not be predictable).
 type Hashing = foldhash::quality::RandomState;
@@ -124,8 +162,8 @@ impl TextKey {
 /// one spec in particular.
 #[derive(Debug)]
 pub struct WeightCache {
-    map: DashMap<WeightKey, Arc<[f64]>, Hashing>,
-    texts: DashMap<TextKey, (Order, Arc<[f64]>), Hashing>,
+    map: DashMap<WeightKey, Arc<Weights>, Hashing>,
+    texts: DashMap<TextKey, (Order, Arc<Weights>), Hashing>,
     capacity: usize,
     hits: AtomicU64,
     misses: AtomicU64,
@@ -146,7 +184,7 @@ impl WeightCache {
     }
 
     /// The weights of `key`, if cached (counted as a hit or a miss).
-    pub fn get(&self, key: &WeightKey) -> Option<Arc<[f64]>> {
+    pub fn get(&self, key: &WeightKey) -> Option<Arc<Weights>> {
         match self.map.get(key) {
             Some(w) => {
                 self.hits.fetch_add(1, Ordering::Relaxed);
@@ -161,7 +199,7 @@ impl WeightCache {
 
     /// Keeps `weights` for `key` (dropping about half of the entries first
     /// when full; nothing when the capacity is 0).
-    pub fn insert(&self, key: WeightKey, weights: Arc<[f64]>) {
+    pub fn insert(&self, key: WeightKey, weights: Arc<Weights>) {
         if self.capacity > 0 {
             if self.map.len() >= self.capacity {
                 self.evict();
@@ -170,16 +208,33 @@ impl WeightCache {
         }
     }
 
+    /// The weights of `key`, computed by `compute` on a miss.
+    ///
+    /// # Errors
+    /// Whatever `compute` returns; errors are not cached.
+    pub fn get_or_compute(
+        &self,
+        key: WeightKey,
+        compute: impl FnOnce(&Discount, Order) -> Result<Weights, InputError>,
+    ) -> Result<Arc<Weights>, InputError> {
+        if let Some(w) = self.get(&key) {
+            return Ok(w);
+        }
+        let weights = Arc::new(compute(&key.discount, key.k)?);
+        self.insert(key, Arc::clone(&weights));
+        Ok(weights)
+    }
+
     /// The order and weights a spec sent as this text was answered with
     /// (a hit is counted; a miss is not, as [`WeightCache::get`] follows).
-    pub fn get_text(&self, key: &TextKey) -> Option<(Order, Arc<[f64]>)> {
+    pub fn get_text(&self, key: &TextKey) -> Option<(Order, Arc<Weights>)> {
         let hit = self.texts.get(key).map(|e| (e.0, Arc::clone(&e.1)))?;
         self.hits.fetch_add(1, Ordering::Relaxed);
         Some(hit)
     }
 
     /// Keeps the order and weights of a spec sent as this text.
-    pub fn insert_text(&self, key: TextKey, k: Order, weights: Arc<[f64]>) {
+    pub fn insert_text(&self, key: TextKey, k: Order, weights: Arc<Weights>) {
         if self.capacity > 0 {
             if self.texts.len() >= self.capacity {
                 let mut rng = crate::maths::rng::SplitMix64::new(
@@ -244,8 +299,11 @@ mod tests {
     fn second_lookup_hits() {
         let c = WeightCache::new(8);
         assert!(c.get(&key(3.0)).is_none());
-        c.insert(key(3.0), vec![1.0, 2.0].into());
-        assert_eq!(c.get(&key(3.0)).as_deref(), Some(&[1.0, 2.0][..]));
+        c.insert(key(3.0), Arc::new(vec![1.0, 2.0].into()));
+        assert_eq!(
+            c.get(&key(3.0)).as_deref().map(|w| &w[..]),
+            Some(&[1.0, 2.0][..])
+        );
         assert_eq!((c.hits(), c.misses()), (1, 1));
     }
 
@@ -254,7 +312,7 @@ mod tests {
     fn stays_bounded() {
         let c = WeightCache::new(16);
         for i in 0..1000 {
-            c.insert(key(f64::from(i)), vec![0.0].into());
+            c.insert(key(f64::from(i)), Arc::new(vec![0.0].into()));
             assert!(c.len() <= 16);
         }
     }
@@ -263,7 +321,7 @@ mod tests {
     #[test]
     fn capacity_zero_keeps_nothing() {
         let c = WeightCache::new(0);
-        c.insert(key(1.0), vec![0.0].into());
+        c.insert(key(1.0), Arc::new(vec![0.0].into()));
         assert!(c.is_empty());
     }
 }

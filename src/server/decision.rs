@@ -3,7 +3,7 @@
 //! against a library, take the weights of `(spec, k)` from the cache, decide
 //! over the source's rows, write the decision JSON.
 
-use super::cache::{TextKey, WeightKey};
+use super::cache::{TextKey, WeightKey, Weights};
 use super::cancel::Cancel;
 use super::error::ApiError;
 use super::registry::LoadedLibrary;
@@ -86,7 +86,7 @@ pub async fn spec_weights(
     loaded: &Arc<LoadedLibrary>,
     discount: &RawValue,
     k: Option<&RawValue>,
-) -> Result<(Order, Arc<[f64]>), ApiError> {
+) -> Result<(Order, Arc<Weights>), ApiError> {
     let key = TextKey::new(loaded.uid(), discount.get(), k.map(RawValue::get));
     if let Some(hit) = state.cache().get_text(&key) {
         return Ok(hit);
@@ -104,7 +104,7 @@ pub fn spec_weights_blocking(
     discount: &RawValue,
     k: Option<&RawValue>,
     cancel: &Cancel,
-) -> Result<(Order, Arc<[f64]>), ApiError> {
+) -> Result<(Order, Arc<Weights>), ApiError> {
     let key = TextKey::new(loaded.uid(), discount.get(), k.map(RawValue::get));
     if let Some(hit) = state.cache().get_text(&key) {
         return Ok(hit);
@@ -181,7 +181,7 @@ pub fn cached_weights(
     k: Order,
     discount: Discount,
     cancel: &Cancel,
-) -> Result<Arc<[f64]>, ApiError> {
+) -> Result<Arc<Weights>, ApiError> {
     let key = WeightKey {
         library: loaded.uid(),
         k,
@@ -190,12 +190,11 @@ pub fn cached_weights(
     if let Some(w) = state.cache().get(&key) {
         return Ok(w);
     }
-    let weights: Arc<[f64]> = loaded
+    let (w, bound) = loaded
         .lib()
-        .weights_until(&key.discount, k, &|| cancel.is_cancelled())?
-        .map(without_trailing_zeros)
-        .ok_or(ApiError::Timeout)?
-        .into();
+        .weights_with_bound_until(&key.discount, k, &|| cancel.is_cancelled())?
+        .ok_or(ApiError::Timeout)?;
+    let weights = Arc::new(Weights::new(without_trailing_zeros(w), bound));
     state.cache().insert(key, Arc::clone(&weights));
     Ok(weights)
 }
@@ -207,7 +206,7 @@ pub async fn weights_for(
     loaded: &Arc<LoadedLibrary>,
     k: Order,
     discount: Discount,
-) -> Result<Arc<[f64]>, ApiError> {
+) -> Result<Arc<Weights>, ApiError> {
     if loaded.lib().weights_cost(&discount, k) <= INLINE_WEIGHT_COST {
         return cached_weights(state, loaded, k, discount, &Cancel::never());
     }
@@ -234,11 +233,12 @@ pub fn decide_with(
     loaded: &LoadedLibrary,
     s: usize,
     k: Order,
-    weights: &[f64],
+    weights: &Weights,
     subset: Option<&[usize]>,
     out: &mut Decision,
 ) {
     decide_into(&AtState::new(loaded.lib(), s), k, weights, subset, out);
+    out.error_bound = weights.error_bound();
 }
 
 /// The decision at a resolved state, with weights from [`weights_for`], counted.
@@ -259,7 +259,7 @@ pub fn decide_counted(
     loaded: &LoadedLibrary,
     s: usize,
     k: Order,
-    weights: &[f64],
+    weights: &Weights,
     subset: Option<&[usize]>,
 ) -> Decision {
     let mut d = Decision::with_capacity(k, loaded.lib().policies().len());

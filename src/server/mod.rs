@@ -21,6 +21,11 @@
 //! - `batch`: the batch path.
 //! - `cache`: the weight cache. `cancel`: work that stops with its request.
 //!   `episode_table`: live episodes.
+//! - `grids`: the γ grids of heads sent inline, factorised once each.
+//! - `heads`: answers from heads sent inline (weights, decide, batch).
+//! - `numbers`: arrays of numbers read straight from a request's text.
+//! - `observations`: the decision path of model libraries (observations in
+//!   place of states).
 //! - `metrics`: the counters and their text; `route_stats`: requests and
 //!   latency by route and status, lock-free. `layers`: the one pipeline
 //!   around every handler (request ids, body limits, concurrency, timeout,
@@ -41,9 +46,13 @@ mod decision;
 mod episode_table;
 mod error;
 mod extract;
+mod grids;
+mod heads;
 mod ids;
 mod layers;
 mod metrics;
+mod numbers;
+mod observations;
 mod permits;
 mod registry;
 mod request_log;
@@ -58,7 +67,7 @@ pub use batch::MAX_BATCH_ITEMS;
 pub use config::{Config, LearnConfig, LogFormat, ServeArgs};
 pub use decision::DecideRequest;
 pub use error::ApiError;
-pub use registry::{load_directory, LoadedLibrary, Registry, MDP_SOURCE_SUFFIX, REFERENCE_ID};
+pub use registry::{load_set, LibrarySet, REFERENCE_ID};
 pub use request_log::REQUEST_LOG_TARGET;
 pub use startup::serve_command;
 pub use state::{AppState, WeakAppState};

@@ -4,7 +4,7 @@
 use super::app::run;
 use super::config::{LogFormat, ServeArgs};
 use super::metrics::ReloadTrigger;
-use super::registry::load_directory;
+use super::registry::load_set;
 use super::request_log;
 use super::state::AppState;
 use std::process::ExitCode;
@@ -96,7 +96,7 @@ fn log_loaded(id: &str, lib: &crate::library::Library) {
 async fn serve(args: ServeArgs) -> ExitCode {
     let config = args.config();
     let dir = config.policies_dir.clone();
-    let libraries = match tokio::task::spawn_blocking(move || load_directory(&dir)).await {
+    let set = match tokio::task::spawn_blocking(move || load_set(&dir)).await {
         Ok(Ok(libs)) => libs,
         Ok(Err(e)) => {
             tracing::error!("{e}");
@@ -113,11 +113,22 @@ async fn serve(args: ServeArgs) -> ExitCode {
             "library directory not found: serving the built-in reference library"
         );
     }
-    for (id, lib) in &libraries {
+    for (id, lib) in &set.tables {
         log_loaded(id, lib);
     }
+    for (id, model) in &set.models {
+        tracing::info!(
+            id = %id,
+            name = model.name(),
+            rows = model.rows().len(),
+            observation_size = model.observation_size(),
+            gammas = model.grid().gammas().len(),
+            max_k = model.grid().max_k(),
+            "model library loaded"
+        );
+    }
     let learn = config.learn.clone();
-    let state = AppState::new(libraries, config);
+    let state = AppState::from_set(set, config);
     if let Some(learn) = learn {
         if learn.token.is_empty() {
             tracing::error!(

@@ -7,9 +7,10 @@ use super::cancel::Cancel;
 use super::config::Config;
 use super::episode_table::Episodes;
 use super::error::ApiError;
+use super::grids::GridCache;
 use super::metrics::{Metrics, ReloadTrigger};
 use super::permits::Permits;
-use super::registry::{load_directory_until, LoadedLibrary, Registry};
+use super::registry::{load_set_until, LibrarySet, LoadedLibrary, LoadedModel, Registry};
 use crate::learning::runtime::Published;
 use crate::learning::Learning;
 use crate::library::{Library, LibraryError};
@@ -23,6 +24,7 @@ struct Shared {
     registry: ArcSwap<Registry>,
     ready: AtomicBool,
     cache: WeightCache,
+    grids: GridCache,
     episodes: Episodes,
     metrics: Metrics,
     reload: tokio::sync::Mutex<()>,
@@ -63,6 +65,7 @@ impl AppState {
         AppState(Arc::new(Shared {
             permits: Permits::new(config.max_concurrent_requests),
             cache: WeightCache::new(config.weight_cache_entries),
+            grids: GridCache::default(),
             episodes: Episodes::new(config.max_episodes, config.episode_idle_timeout),
             config,
             registry: ArcSwap::from_pointee(Registry::default()),
@@ -114,18 +117,36 @@ impl AppState {
     /// Puts `libraries` in service, replacing the current set, and marks the
     /// service ready. Episodes keep the libraries they started on.
     pub fn install(&self, libraries: Vec<(String, Library)>) {
+        self.install_set(LibrarySet {
+            tables: libraries,
+            models: Vec::new(),
+        });
+    }
+
+    /// A ready service answering from a directory's whole set, model
+    /// libraries included.
+    pub fn from_set(set: LibrarySet, config: Config) -> AppState {
+        let state = AppState::loading(config);
+        state.install_set(set);
+        state
+    }
+
+    /// [`AppState::install`] for a whole set, model libraries included.
+    pub fn install_set(&self, set: LibrarySet) {
         let _swap = self.0.swapping.lock();
         let previous = self.0.registry.load_full();
-        let mut registry = Registry::replacing(&previous, libraries);
+        let mut registry = Registry::replacing_set(&previous, set);
         if let Some(learning) = self.learning() {
             // A learning library keeps its learner and current version.
             let ids: Vec<String> = learning.learners().map(|l| l.id().to_string()).collect();
             registry = registry.keeping(&previous, &ids);
         }
         let mut live: Vec<u64> = registry.libraries().iter().map(|l| l.uid()).collect();
+        live.extend(registry.models().iter().map(|l| l.uid()));
         self.0.registry.store(Arc::new(registry));
         self.0.ready.store(true, Ordering::Release);
         live.extend(self.0.episodes.library_uids());
+        live.extend(self.0.grids.uids());
         self.0.cache.retain_libraries(&live);
     }
 
@@ -137,17 +158,36 @@ impl AppState {
     /// The library `id` of the registry in service now.
     ///
     /// # Errors
-    /// 503 before the libraries are loaded, 404 for an unknown id.
+    /// 503 before the libraries are loaded, 404 for an unknown id, 422 for a
+    /// model library (a route that takes model libraries asks
+    /// [`AppState::model`] first).
     pub fn library(&self, id: &str) -> Result<Arc<LoadedLibrary>, ApiError> {
         if !self.is_ready() {
             return Err(ApiError::NotReady);
         }
-        self.0
-            .registry
-            .load()
-            .get(id)
-            .cloned()
-            .ok_or_else(|| ApiError::UnknownLibrary(id.to_string()))
+        let registry = self.0.registry.load();
+        if let Some(lib) = registry.get(id) {
+            return Ok(Arc::clone(lib));
+        }
+        if registry.model(id).is_some() {
+            return Err(ApiError::invalid(
+                "",
+                format!("library {id:?} is a model library (it decides over observations with a network); this route takes tabular libraries"),
+            ));
+        }
+        Err(ApiError::UnknownLibrary(id.to_string()))
+    }
+
+    /// The model library `id`, if `id` is one (`None` for a tabular or an
+    /// unknown id).
+    ///
+    /// # Errors
+    /// 503 before the libraries are loaded.
+    pub fn model(&self, id: &str) -> Result<Option<Arc<LoadedModel>>, ApiError> {
+        if !self.is_ready() {
+            return Err(ApiError::NotReady);
+        }
+        Ok(self.0.registry.load().model(id).cloned())
     }
 
     /// Whether libraries have been installed.
@@ -163,6 +203,11 @@ impl AppState {
     /// The weight cache.
     pub fn cache(&self) -> &WeightCache {
         &self.0.cache
+    }
+
+    /// The γ grids of heads sent inline.
+    pub fn grids(&self) -> &GridCache {
+        &self.0.grids
     }
 
     /// The live episodes.
@@ -188,6 +233,12 @@ impl AppState {
                 .libraries()
                 .iter()
                 .map(|l| (l.id(), l.decisions().as_ref()))
+                .chain(
+                    registry
+                        .models()
+                        .iter()
+                        .map(|l| (l.id(), l.decisions().as_ref())),
+                )
                 .collect(),
             cache: &self.0.cache,
             live_episodes: self.0.episodes.live(),
@@ -206,7 +257,7 @@ impl AppState {
         // Dropped with this future (a timed-out or abandoned admin request):
         // the load stops between files and nothing is installed.
         let (cancel, _stops_when_dropped) = Cancel::new();
-        let libs = tokio::task::spawn_blocking(move || load_directory_until(&dir, &cancel))
+        let libs = tokio::task::spawn_blocking(move || load_set_until(&dir, &cancel))
             .await
             .map_err(|e| {
                 LibraryError::new(
@@ -214,8 +265,8 @@ impl AppState {
                     format!("loading failed: {e}"),
                 )
             })??;
-        let ids = libs.iter().map(|(id, _)| id.clone()).collect();
-        self.install(libs);
+        let ids = libs.ids();
+        self.install_set(libs);
         Ok(ids)
     }
 

@@ -140,8 +140,8 @@ const CASES: &[Case] = &[
         "POST",
         "/v1/episodes/nope/step",
         Some(r#"{"state": "0,0", "t": 1}"#),
-        422,
-        "t: unknown field; accepted: state",
+        404,
+        "no live episode \"nope\": it ended, was deleted, or timed out; start one with POST /v1/libraries/{id}/episodes",
     ),
 ];
 
@@ -160,6 +160,29 @@ async fn bad_inputs_get_exact_details() {
         assert_eq!(got, detail, "{method} {path} {body:?}");
         assert_style(got);
     }
+}
+
+/// A live episode's step checks its body against what the episode takes
+/// (a state on a tabular library), and the refusal leaves the clock alone.
+#[tokio::test]
+async fn a_live_episode_step_names_the_fields_it_takes() {
+    let app = spawn_app().await;
+    let started: Value = app
+        .post(
+            "/v1/libraries/demo/episodes",
+            &serde_json::json!({"state": "0,0", "discount": {"kind": "horizon", "steps": 6}}),
+        )
+        .await
+        .json();
+    let id = started["episode"].as_str().unwrap_or("");
+    let path = format!("/v1/episodes/{id}/step");
+    let p = app
+        .post_text(&path, r#"{"state": "0,0", "t": 1}"#)
+        .await
+        .problem(422);
+    assert_eq!(p["detail"], "t: unknown field; accepted: state");
+    let stepped: Value = app.post_text(&path, r#"{"state": "0,0"}"#).await.json();
+    assert_eq!(stepped["t"], 1, "{stepped}");
 }
 
 /// A batch item's shape errors carry the item's path in the same style.

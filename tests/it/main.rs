@@ -14,6 +14,7 @@ mod deploy;
 mod details;
 mod figures;
 mod fuzz;
+mod heads;
 mod hostile;
 mod laplace;
 mod learning;
@@ -22,6 +23,7 @@ mod library;
 mod lifecycle;
 mod limits;
 mod mdp;
+mod models;
 mod ops;
 mod reference;
 #[cfg(feature = "nats")]

@@ -7,19 +7,23 @@ use crate::server::decision::{
     write_decision, DecideRequest,
 };
 use crate::server::error::ApiError;
-use crate::server::extract::{parse_json, JsonBytes, PathParam};
+use crate::server::extract::{JsonBytes, PathParam};
+use crate::server::observations::{self, table_body};
 use crate::server::state::AppState;
 use axum::extract::State;
 use axum::response::Response;
 
-/// `POST /v1/libraries/{id}/decide`.
+/// `POST /v1/libraries/{id}/decide` (an observation on a model library).
 pub async fn decide(
     State(state): State<AppState>,
     PathParam(id): PathParam<String>,
     JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
-    let req: DecideRequest<'_> = parse_json(&bytes)?;
+    if let Some(model) = state.model(&id)? {
+        return Ok(json_response(observations::decide(&state, &model, &bytes)?));
+    }
     let loaded = state.library(&id)?;
+    let req: DecideRequest<'_> = table_body(&bytes, &id)?;
     if let Some(id) = req.id {
         check_id(id)?;
     }
@@ -41,6 +45,13 @@ pub async fn batch(
     PathParam(id): PathParam<String>,
     JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
+    if let Some(model) = state.model(&id)? {
+        let st = state.clone();
+        let body = tokio::task::spawn_blocking(move || observations::batch(&st, &model, &bytes))
+            .await
+            .map_err(|e| ApiError::Internal(format!("batch task failed: {e}")))??;
+        return Ok(json_response(body));
+    }
     let loaded = state.library(&id)?;
     let (cancel, _stops_when_dropped) = Cancel::new();
     let st = state.clone();
