@@ -17,13 +17,13 @@
 //! - [`runtime`]: the applier and the publisher of one library.
 //! - [`Learning`]: every learning library of a server, started from its log.
 
-pub mod bytes;
+pub(crate) mod bytes;
 pub mod counts;
 pub mod estimate;
-pub mod log;
-pub mod metrics;
-pub mod runtime;
-pub mod snapshot;
+pub(crate) mod log;
+pub(crate) mod metrics;
+pub(crate) mod runtime;
+pub(crate) mod snapshot;
 pub mod td;
 pub mod transition;
 
@@ -111,7 +111,7 @@ pub const DEFAULT_SNAPSHOT_EVERY: u64 = 100_000;
 enum Log {
     Embedded(EmbeddedLog),
     #[cfg(feature = "nats")]
-    Nats(log::nats::NatsLog),
+    Nats(Box<log::nats::NatsLog>),
 }
 
 /// One learning library: what it learns from, its log, its counters.
@@ -319,7 +319,7 @@ impl Learning {
             }
             #[cfg(feature = "nats")]
             LogTarget::Nats(addr) => match handle.block_on(log::nats::NatsLog::connect(addr)) {
-                Ok(l) => Log::Nats(l),
+                Ok(l) => Log::Nats(Box::new(l)),
                 Err(e) => {
                     out.failure = Some(e);
                     return out;

@@ -7,7 +7,6 @@ use super::routes::{
     self, admin, decide, episodes, heads, health, libraries, rollout, transitions, web,
 };
 use super::state::AppState;
-use axum::extract::DefaultBodyLimit;
 use axum::http::{Method, Uri};
 use axum::routing::{delete, get, post};
 use axum::Router;
@@ -24,7 +23,6 @@ async fn method_not_allowed(method: Method) -> ApiError {
 /// The router of every endpoint of reference §7, with request ids, tracing,
 /// metrics, the timeout, the concurrency limit and the body limits.
 pub fn app(state: AppState) -> Router {
-    let config = state.config().clone();
     Router::new()
         .route("/", get(web::index))
         .route("/healthz", get(health::healthz))
@@ -34,10 +32,7 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/libraries", get(libraries::list))
         .route("/v1/libraries/{id}", get(libraries::get))
         .route("/v1/libraries/{id}/decide", post(decide::decide))
-        .route(
-            "/v1/libraries/{id}/decide/batch",
-            post(decide::batch).layer(DefaultBodyLimit::max(config.batch_body_limit)),
-        )
+        .route("/v1/libraries/{id}/decide/batch", post(decide::batch))
         .route("/v1/libraries/{id}/model", get(libraries::model))
         .route(
             "/v1/libraries/{id}/timeline",
@@ -47,21 +42,13 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/libraries/{id}/rollout", post(rollout::rollout))
         .route(
             "/v1/libraries/{id}/transitions",
-            post(transitions::transitions).layer(DefaultBodyLimit::max(
-                config
-                    .learn
-                    .as_ref()
-                    .map_or(config.body_limit, |l| l.body_limit),
-            )),
+            post(transitions::transitions),
         )
         .route("/v1/episodes/{id}/step", post(episodes::step))
         .route("/v1/episodes/{id}", delete(episodes::end))
         .route("/v1/weights", post(heads::weights))
         .route("/v1/decide", post(heads::decide))
-        .route(
-            "/v1/decide/batch",
-            post(heads::batch).layer(DefaultBodyLimit::max(config.batch_body_limit)),
-        )
+        .route("/v1/decide/batch", post(heads::batch))
         .route("/admin/reload", post(admin::reload))
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)

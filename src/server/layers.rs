@@ -8,7 +8,7 @@
 //! limit (503 and `Retry-After` at once when
 //! [`Config::max_concurrent_requests`] are in flight; probes and documents
 //! bypass it), the timeout (503; the handler's future is dropped, which
-//! stops its work: see `cancel`), the default body limit, then on
+//! stops its work: see `cancel`), then on
 //! the way out the id on the response, the counters and histogram by route
 //! and status ([`RouteTable`]) and the request's log line ([`request_log`]).
 //!
@@ -19,7 +19,7 @@ use super::error::{ApiError, ErrorKind};
 use super::metrics::UNMATCHED;
 use super::request_log;
 use super::state::AppState;
-use axum::extract::{DefaultBodyLimit, MatchedPath, Request};
+use axum::extract::{MatchedPath, Request};
 use axum::http::{HeaderName, HeaderValue, Method};
 use axum::response::{IntoResponse, Response};
 use std::convert::Infallible;
@@ -162,12 +162,11 @@ impl Pipeline {
 }
 
 impl<S> Layer<S> for Pipeline {
-    type Service = PipelineService<<DefaultBodyLimit as Layer<S>>::Service>;
+    type Service = PipelineService<S>;
 
     fn layer(&self, inner: S) -> Self::Service {
-        let limit = DefaultBodyLimit::max(self.state.config().body_limit);
         PipelineService {
-            inner: limit.layer(inner),
+            inner,
             state: self.state.clone(),
             unmatched: self.unmatched,
         }
@@ -237,10 +236,10 @@ where
                 (Some(inner), _) => {
                     let deadline =
                         tokio::time::Instant::from_std(start) + state.config().request_timeout;
-                    match tokio::time::timeout_at(deadline, inner).await {
-                        Ok(Ok(resp)) => resp,
-                        Ok(Err(never)) => match never {},
-                        Err(_) => ApiError::Timeout.into_response(),
+                    match within(deadline, inner).await {
+                        Some(Ok(resp)) => resp,
+                        Some(Err(never)) => match never {},
+                        None => ApiError::Timeout.into_response(),
                     }
                 }
             };
@@ -249,9 +248,10 @@ where
                 Some(id) => id,
                 None => new_request_id(),
             };
-            if !resp.headers().contains_key(&X_REQUEST_ID) {
-                resp.headers_mut().insert(X_REQUEST_ID.clone(), id.clone());
-            }
+            // One lookup: a handler's own id, if it set one, stays.
+            resp.headers_mut()
+                .entry(&X_REQUEST_ID)
+                .or_insert_with(|| id.clone());
             if let Some(allow) = cors {
                 let h = resp.headers_mut();
                 h.insert(axum::http::header::ACCESS_CONTROL_ALLOW_ORIGIN, allow);
@@ -264,6 +264,21 @@ where
             finish(&state, &resp, start, route, &method, &id);
             Ok(resp)
         })
+    }
+}
+
+/// `work`'s output, or `None` once `deadline` has passed (the future is
+/// then dropped, which stops its work). Polled once before any timer is
+/// made: most requests are answered on their first poll, and they need no
+/// entry in the runtime's timer wheel (an insertion and a removal under its
+/// lock, and a clock read, on every request). The deadline is the same
+/// either way: it was fixed when the request arrived.
+async fn within<F: Future>(deadline: tokio::time::Instant, work: F) -> Option<F::Output> {
+    let mut work = std::pin::pin!(work);
+    let first = std::future::poll_fn(|cx| Poll::Ready(work.as_mut().poll(cx))).await;
+    match first {
+        Poll::Ready(out) => Some(out),
+        Poll::Pending => tokio::time::timeout_at(deadline, work).await.ok(),
     }
 }
 

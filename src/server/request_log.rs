@@ -262,10 +262,11 @@ impl Fields<'_> {
         self.key(key);
         match self.layout {
             // Printable ASCII with nothing to escape (ids, routes) as it is.
+            // (A fold rather than `all`: no early exit, so it vectorizes.)
             Layout::Text
-                if value
-                    .bytes()
-                    .all(|b| matches!(b, b' '..=b'~') && b != b'"' && b != b'\\') =>
+                if value.bytes().fold(true, |plain, b| {
+                    plain & matches!(b, b' '..=b'~') & (b != b'"') & (b != b'\\')
+                }) =>
             {
                 self.out.push(b'"');
                 self.out.extend_from_slice(value.as_bytes());

@@ -57,7 +57,6 @@ const GROUP_MAX: usize = 512;
 pub struct EmbeddedLog {
     tx: mpsc::Sender<Request>,
     db: Arc<Mutex<Option<Arc<Database>>>>,
-    path: PathBuf,
     failure: Option<String>,
 }
 
@@ -102,7 +101,7 @@ impl EmbeddedLog {
         let (tx, rx) = mpsc::channel();
         let writer = Writer {
             db: Arc::clone(&db),
-            path: path.clone(),
+            path,
             failure: failure.clone(),
             counters: HashMap::new(),
             sinks: HashMap::new(),
@@ -114,23 +113,13 @@ impl EmbeddedLog {
             Ok(_) => failure,
             Err(e) => Some(format!("cannot start the log writer: {e}")),
         };
-        EmbeddedLog {
-            tx,
-            db,
-            path,
-            failure,
-        }
+        EmbeddedLog { tx, db, failure }
     }
 
     /// Why the log could not be opened at start, if it could not: learning
     /// is then refused (503) until the server is restarted.
     pub fn unavailable(&self) -> Option<&str> {
         self.failure.as_deref()
-    }
-
-    /// The database file.
-    pub fn path(&self) -> &Path {
-        &self.path
     }
 
     fn db(&self) -> Result<Arc<Database>, String> {
