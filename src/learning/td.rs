@@ -222,7 +222,7 @@ mod tests {
             },
             Policy {
                 name: "mixed".into(),
-                actions: vec![Action::Stochastic(vec![(0, 0.25), (1, 0.75)]), Action::None],
+                actions: vec![Action::stochastic(vec![(0, 0.25), (1, 0.75)]), Action::None],
             },
         ];
         let mut td = TdEstimate::new(vec![0.5, 0.9], &[0.0; 8], 2, 2, 0.0);

@@ -1121,6 +1121,6 @@ fn distribution(mut dist: Vec<(usize, f64)>, path: &str) -> Result<Action, Input
     dist.sort_by_key(|&(a, _)| a);
     Ok(match dist.as_slice() {
         [(a, _)] => Action::Det(*a),
-        _ => Action::Stochastic(dist),
+        _ => Action::stochastic(dist),
     })
 }

@@ -65,7 +65,7 @@ enum MetaPolicy {
 }
 
 impl MetaPolicy {
-    fn name(self) -> String {
+    fn name(&self) -> &str {
         match self {
             MetaPolicy::Name(n) | MetaPolicy::Object { name: n } => n,
         }
@@ -379,27 +379,29 @@ fn from_tensors(metadata: &Metadata, data: &Data<'_>) -> Result<Library, String>
         (laplace, read)
     });
     let (values, actions, probs, timelines) = read?;
-    let policies = meta
-        .policies
-        .into_iter()
-        .enumerate()
-        .map(|(i, mp)| {
-            let actions = (0..n)
-                .map(|s| {
-                    let row = probs
-                        .as_ref()
-                        .and_then(|pr| pr.get((i * n + s) * a..(i * n + s + 1) * a));
-                    policy_action(actions[i * n + s], row, a)
-                        .map_err(|e| e.under(&format!("policies[{i}].actions[{s}]")))
-                })
-                .collect::<Result<Vec<_>, InputError>>()?;
-            Ok(Policy {
-                name: mp.name(),
-                actions,
-            })
+    // One policy per thread: at 10^6 states a policy's actions are a large
+    // allocation, made at its final size (not grown by doubling).
+    let indexed: Vec<(usize, MetaPolicy)> = meta.policies.into_iter().enumerate().collect();
+    let policies = crate::maths::parallel::parallel_map(&indexed, |(i, mp)| {
+        let i = *i;
+        let mut row_actions = Vec::with_capacity(n);
+        for s in 0..n {
+            let row = probs
+                .as_ref()
+                .and_then(|pr| pr.get((i * n + s) * a..(i * n + s + 1) * a));
+            row_actions.push(
+                policy_action(actions[i * n + s], row, a)
+                    .map_err(|e| e.under(&format!("policies[{i}].actions[{s}]")))?,
+            );
+        }
+        Ok(Policy {
+            name: mp.name().to_string(),
+            actions: row_actions,
         })
-        .collect::<Result<Vec<_>, InputError>>()
-        .map_err(|e| e.to_string())?;
+    })
+    .into_iter()
+    .collect::<Result<Vec<_>, InputError>>()
+    .map_err(|e| e.to_string())?;
     Library::from_checked_parts_with(
         Parts {
             name: meta.name.unwrap_or_default(),
@@ -592,7 +594,7 @@ fn tensors(lib: &Library) -> std::io::Result<(Named<'_>, HashMap<String, String>
                     Action::None => {}
                     Action::Det(j) => row[*j] = 1.0,
                     Action::Stochastic(d) => {
-                        for &(j, pr) in d {
+                        for &(j, pr) in d.iter() {
                             row[j] = pr as f32;
                         }
                     }

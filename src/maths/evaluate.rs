@@ -77,7 +77,7 @@ impl Chain {
             let dist: Vec<(usize, f64)> = match policy.actions.get(s) {
                 None | Some(Action::None) => Vec::new(),
                 Some(Action::Det(a)) => vec![(*a, 1.0)],
-                Some(Action::Stochastic(d)) => d.clone(),
+                Some(Action::Stochastic(d)) => d.to_vec(),
             };
             entries.clear();
             let mut r = 0.0;

@@ -725,7 +725,7 @@ fn parse_policies(v: &Value, mdp: &Mdp) -> Result<Vec<Policy>, InputError> {
                     if list.len() == 1 {
                         Action::Det(list[0].0)
                     } else {
-                        Action::Stochastic(list)
+                        Action::stochastic(list)
                     }
                 }
                 other => {

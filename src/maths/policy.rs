@@ -13,7 +13,17 @@ pub enum Action {
     Det(usize),
     /// A distribution over action indices: `(action, probability)`, each
     /// probability > 0, summing to 1 within 1e-6, actions distinct and sorted.
-    Stochastic(Vec<(usize, f64)>),
+    /// Boxed, so that an `Action` is two words: a library of 10^6 states
+    /// holds one per state and policy, nearly all of them `Det`.
+    #[allow(clippy::box_collection)]
+    Stochastic(Box<Vec<(usize, f64)>>),
+}
+
+impl Action {
+    /// The action of the distribution `dist` (see [`Action::Stochastic`]).
+    pub fn stochastic(dist: Vec<(usize, f64)>) -> Action {
+        Action::Stochastic(Box::new(dist))
+    }
 }
 
 impl Action {
@@ -42,7 +52,7 @@ impl Action {
             Action::Det(a) => Some(*a),
             Action::Stochastic(dist) => {
                 let mut best: Option<(usize, f64)> = None;
-                for &(a, p) in dist {
+                for &(a, p) in dist.iter() {
                     match best {
                         Some((ba, bp)) if p < bp || (p == bp && a > ba) => {}
                         _ => best = Some((a, p)),
@@ -119,5 +129,17 @@ impl PolicySpec {
             out.push((name, gamma));
         }
         Ok(PolicySpec::Optimal(out))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Action;
+
+    /// Two words per state and policy: what a library of millions of states
+    /// holds for each of its policies.
+    #[test]
+    fn an_action_is_two_words() {
+        assert_eq!(std::mem::size_of::<Action>(), 16);
     }
 }

@@ -35,7 +35,7 @@ fn dense_chain(mdp: &Mdp, policy: &Policy) -> (DMatrix<f64>, DVector<f64>) {
         let dist = match &policy.actions[s] {
             Action::None => vec![],
             Action::Det(a) => vec![(*a, 1.0)],
-            Action::Stochastic(d) => d.clone(),
+            Action::Stochastic(d) => d.to_vec(),
         };
         for (a, pa) in dist {
             let outcomes = mdp.transitions[s][a].as_ref().expect("available action");
@@ -256,11 +256,11 @@ fn general_mdp_with_stochastic_policy_against_oracles() {
     assert_eq!(policies[0].name, "mixed");
     assert_eq!(
         policies[0].actions[0],
-        Action::Stochastic(vec![(0, 0.2), (1, 0.5), (2, 0.3)])
+        Action::stochastic(vec![(0, 0.2), (1, 0.5), (2, 0.3)])
     );
     assert_eq!(
         policies[0].actions[2],
-        Action::Stochastic(vec![(1, 0.75), (2, 0.25)])
+        Action::stochastic(vec![(1, 0.75), (2, 0.25)])
     );
     // A single action of probability 1 (zeros dropped) is deterministic; a
     // null entry takes no action.
@@ -483,7 +483,7 @@ fn explicit_policies_in_a_gridworld() {
         p.actions,
         [
             Action::Det(3),
-            Action::Stochastic(vec![(2, 0.5), (3, 0.5)]),
+            Action::stochastic(vec![(2, 0.5), (3, 0.5)]),
             Action::None
         ]
     );
