@@ -600,22 +600,10 @@ pub fn start_episode<'m>(
 ) -> Result<EpisodeStart<'m>, ApiError> {
     let req: StartRequest = model_body(bytes, model)?;
     let lib = model.model();
-    let (mut scratch, mut obs) = (Vec::new(), Vec::new());
-    observation(
-        model,
-        req.observation,
-        "observation",
-        req.state,
-        &mut scratch,
-        &mut obs,
-    )?;
+    let obs = lone_observation(model, req.observation, req.state)?;
     let discount = parse_spec(req.discount)?;
     let k = order(lib, parse_k(req.k)?.as_ref())?;
-    let weights = model_weights(state, model, k, discount.clone())?;
-    let outputs = run(model, &obs, 1)?;
-    let mut d = Decision::with_capacity(Order::Post(PostK::saturating(k)), lib.rows().len());
-    decide_at(model, &outputs, 0, k, &weights, None, "observation", &mut d)?;
-    model.decisions().record(d.chosen);
+    let (outputs, d) = decide_observation(state, model, k, discount.clone(), &obs)?;
     Ok(EpisodeStart {
         discount,
         k,
@@ -631,16 +619,7 @@ pub fn start_episode<'m>(
 /// As [`decide`].
 pub fn step_observation(model: &LoadedModel, bytes: &[u8]) -> Result<Vec<f32>, ApiError> {
     let req: StepRequest = model_body(bytes, model)?;
-    let (mut scratch, mut obs) = (Vec::new(), Vec::new());
-    observation(
-        model,
-        req.observation,
-        "observation",
-        req.state,
-        &mut scratch,
-        &mut obs,
-    )?;
-    Ok(obs)
+    lone_observation(model, req.observation, req.state)
 }
 
 /// The decision of step `t` of an episode at `obs` under the shifted spec.
@@ -661,12 +640,37 @@ pub fn step_episode(
         Order::Post(k) => k.get(),
         Order::Exact => lib.default_k(),
     };
+    let (outputs, d) = decide_observation(state, model, k, discount, obs)?;
+    Ok(episode_body(episode, t, model, &outputs, &d))
+}
+
+/// The observation of a lone request (not a batch item), checked.
+fn lone_observation(
+    model: &LoadedModel,
+    raw: Option<&RawValue>,
+    state: Option<&RawValue>,
+) -> Result<Vec<f32>, ApiError> {
+    let (mut scratch, mut obs) = (Vec::new(), Vec::new());
+    observation(model, raw, "observation", state, &mut scratch, &mut obs)?;
+    Ok(obs)
+}
+
+/// The network run on one observation and the decision on its heads,
+/// counted.
+fn decide_observation(
+    state: &AppState,
+    model: &LoadedModel,
+    k: u32,
+    discount: Discount,
+    obs: &[f32],
+) -> Result<(Outputs, Decision), ApiError> {
     let weights = model_weights(state, model, k, discount)?;
     let outputs = run(model, obs, 1)?;
-    let mut d = Decision::with_capacity(Order::Post(PostK::saturating(k)), lib.rows().len());
+    let rows = model.model().rows().len();
+    let mut d = Decision::with_capacity(Order::Post(PostK::saturating(k)), rows);
     decide_at(model, &outputs, 0, k, &weights, None, "observation", &mut d)?;
     model.decisions().record(d.chosen);
-    Ok(episode_body(episode, t, model, &outputs, &d))
+    Ok((outputs, d))
 }
 
 /// `POST /v1/libraries/{id}/timeline` on a model library.
@@ -698,15 +702,7 @@ pub fn timeline(
 ) -> Result<Vec<u8>, ApiError> {
     let req: TimelineRequest = model_body(bytes, model)?;
     let lib = model.model();
-    let (mut scratch, mut obs) = (Vec::new(), Vec::new());
-    observation(
-        model,
-        req.observation,
-        "observation",
-        req.state,
-        &mut scratch,
-        &mut obs,
-    )?;
+    let obs = lone_observation(model, req.observation, req.state)?;
     let name = req.policy.ok_or_else(|| {
         ApiError::invalid(
             "policy",
