@@ -25,24 +25,24 @@ pub const MAX_BATCH_ITEMS: usize = 10_000;
 /// `{"requests": [...]}`, borrowing from the body.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct BatchRequest<'a> {
+pub(super) struct BatchRequest<'a> {
     // Items stay unparsed text until their turn: one parse each, straight
     // into a request, with no intermediate `Value` tree for the whole batch.
     #[serde(borrow)]
-    requests: Vec<&'a RawValue>,
+    pub(super) requests: Vec<&'a RawValue>,
 }
 
 /// A batch item's `id`, read on its own when the item is not a valid request.
 #[derive(Deserialize)]
-struct ItemId<'a> {
+pub(super) struct ItemId<'a> {
     #[serde(default, borrow)]
-    id: Option<&'a RawValue>,
+    pub(super) id: Option<&'a RawValue>,
 }
 
 /// Deepest nesting of one batch item. The response wraps an echoed `id` in
 /// three more levels, and must stay readable by a JSON parser with the usual
 /// limit of 128 (the limit a whole batch body had when it was parsed as one).
-const MAX_ITEM_DEPTH: usize = 120;
+pub(super) const MAX_ITEM_DEPTH: usize = 120;
 
 /// The `(discount, k)` a batch answered last, as sent, with its order and
 /// weights: batches mostly repeat one spec.
@@ -109,7 +109,7 @@ fn decide_batch_item<'a>(
 }
 
 /// Appends `{"error": problem, "id"?}`.
-fn write_item_error(out: &mut Vec<u8>, problem: &Problem, id: Option<&RawValue>) {
+pub(super) fn write_item_error(out: &mut Vec<u8>, problem: &Problem, id: Option<&RawValue>) {
     out.extend_from_slice(b"{\"error\":");
     // Writing a problem (strings and a number) into a Vec cannot fail.
     let _infallible = serde_json::to_writer(&mut *out, problem);

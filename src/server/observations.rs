@@ -8,14 +8,15 @@
 //! Also here: reading a tabular route's body so that an `observation` sent to
 //! a tabular library is refused with a detail that says what it takes.
 
+use super::batch::{write_item_error, BatchRequest, ItemId, MAX_ITEM_DEPTH};
 use super::cache::{WeightKey, Weights};
 use super::decision::check_id;
-use super::error::{ApiError, Problem};
+use super::error::ApiError;
 use super::extract::parse_json;
 use super::numbers::read_observation;
 use super::registry::LoadedModel;
 use super::state::AppState;
-use crate::decision::{compact_json, decide_into, nesting_depth, Decision, DecisionView};
+use crate::decision::{decide_into, nesting_depth, Decision, DecisionView};
 use crate::decision::{write_f64, write_str, write_u64, KJson};
 use crate::maths::discount::{Discount, Order, PostK};
 use crate::maths::InputError;
@@ -318,32 +319,6 @@ type Ready = (usize, u32, Arc<Weights>, Option<Vec<usize>>);
 struct Item<'a> {
     id: Option<&'a RawValue>,
     ready: Result<Ready, ApiError>,
-}
-
-const MAX_ITEM_DEPTH: usize = 120;
-
-/// `{"requests": [...]}`.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct BatchRequest<'a> {
-    #[serde(borrow)]
-    requests: Vec<&'a RawValue>,
-}
-
-#[derive(Deserialize)]
-struct ItemId<'a> {
-    #[serde(default, borrow)]
-    id: Option<&'a RawValue>,
-}
-
-fn write_item_error(out: &mut Vec<u8>, problem: &Problem, id: Option<&RawValue>) {
-    out.extend_from_slice(b"{\"error\":");
-    let _infallible = serde_json::to_writer(&mut *out, problem);
-    if let Some(id) = id {
-        out.extend_from_slice(b",\"id\":");
-        out.extend_from_slice(compact_json(id.get()).as_bytes());
-    }
-    out.push(b'}');
 }
 
 /// `POST /v1/libraries/{id}/decide/batch` on a model library: every item
