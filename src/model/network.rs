@@ -17,9 +17,21 @@ pub enum ActionsOutput {
     Scores(usize),
 }
 
+/// Most idle run states a network keeps (one per thread that ran it at
+/// once is what is ever needed).
+const MAX_IDLE_STATES: usize = 16;
+
 /// A checked, optimised network.
 pub struct Network {
     plan: Arc<TypedRunnableModel>,
+    /// Run states of the plan kept between runs: a state holds what every
+    /// node needs to run (its slots, the constants, the matrix products'
+    /// scratch space), which a fresh one allocates again on every request.
+    idle: std::sync::Mutex<Vec<TypedSimpleState>>,
+    /// Whether a state may be kept: only where no node keeps a state of its
+    /// own across runs (a recurrent or streaming op would carry one
+    /// request's inputs into the next).
+    reusable: bool,
     d: usize,
     p: usize,
     m: usize,
@@ -178,8 +190,13 @@ impl Network {
         let plan = typed
             .into_runnable()
             .map_err(|e| format!("the network cannot be planned: {e:#}"))?;
+        let reusable = plan
+            .spawn()
+            .is_ok_and(|state| state.op_states.iter().all(Option::is_none));
         let network = Network {
             plan,
+            idle: std::sync::Mutex::new(Vec::new()),
+            reusable,
             d,
             p,
             m,
@@ -209,6 +226,18 @@ impl Network {
         self.actions
     }
 
+    /// Keeps a state that has run, for the next run, when states may be kept.
+    fn keep(&self, state: TypedSimpleState) {
+        if !self.reusable {
+            return;
+        }
+        if let Ok(mut idle) = self.idle.lock() {
+            if idle.len() < MAX_IDLE_STATES {
+                idle.push(state);
+            }
+        }
+    }
+
     /// Runs the network on `n` observations (`n · d` numbers).
     ///
     /// # Errors
@@ -222,19 +251,19 @@ impl Network {
             ));
         }
         let input = Tensor::from_shape(&[n, self.d], observations).map_err(|e| e.to_string())?;
-        let out = self
-            .plan
+        let kept = self.idle.lock().ok().and_then(|mut idle| idle.pop());
+        let mut state = match kept {
+            Some(state) => state,
+            None => self.plan.spawn().map_err(|e| format!("{e:#}"))?,
+        };
+        let out = state
             .run(tvec!(input.into_tvalue()))
             .map_err(|e| format!("{e:#}"))?;
+        // A state whose run succeeded is reset for the next one (a failed
+        // run's state is dropped).
+        self.keep(state);
         let row_len = self.p * self.m;
-        let values: Vec<f32> = out
-            .first()
-            .ok_or("the network gave no output")?
-            .to_plain_array_view::<f32>()
-            .map_err(|e| e.to_string())?
-            .iter()
-            .copied()
-            .collect();
+        let values = plain::<f32>(out.first().ok_or("the network gave no output")?)?.to_vec();
         if values.len() != n * row_len {
             return Err(format!(
                 "the network gave {} values for {n} observations of {row_len}",
@@ -245,10 +274,8 @@ impl Network {
             (None, _) | (_, None) => Vec::new(),
             (Some(ActionsOutput::Indices), Some(t)) => {
                 let idx = t.cast_to::<i64>().map_err(|e| e.to_string())?;
-                let view = idx
-                    .to_plain_array_view::<i64>()
-                    .map_err(|e| e.to_string())?;
-                view.iter()
+                plain::<i64>(&idx)?
+                    .iter()
                     .map(|&a| match usize::try_from(a) {
                         Ok(a) if a < self.n_actions => Action::Det(a),
                         _ => Action::None,
@@ -257,11 +284,8 @@ impl Network {
             }
             (Some(ActionsOutput::Scores(a)), Some(t)) => {
                 let scores = t.cast_to::<f32>().map_err(|e| e.to_string())?;
-                let view = scores
-                    .to_plain_array_view::<f32>()
-                    .map_err(|e| e.to_string())?;
-                let flat: Vec<f32> = view.iter().copied().collect();
-                flat.chunks_exact(a.max(1))
+                plain::<f32>(&scores)?
+                    .chunks_exact(a.max(1))
                     .map(|s| {
                         let mut best: Option<(usize, f32)> = None;
                         for (i, &x) in s.iter().enumerate() {
@@ -281,4 +305,12 @@ impl Network {
             actions,
         })
     }
+}
+
+/// A tensor's numbers in row-major order: a slice of its storage (a tensor
+/// is contiguous), not an iteration over a view of any rank.
+fn plain<D: Datum>(t: &Tensor) -> Result<&[D], String> {
+    t.try_as_plain_ram()
+        .and_then(|view| view.as_slice::<D>())
+        .map_err(|e| e.to_string())
 }

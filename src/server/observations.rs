@@ -9,7 +9,7 @@
 //! a tabular library is refused with a detail that says what it takes.
 
 use super::batch::{write_item_error, BatchRequest, ItemId, MAX_ITEM_DEPTH};
-use super::cache::{WeightKey, Weights};
+use super::cache::{TextKey, WeightKey, Weights};
 use super::decision::check_id;
 use super::error::ApiError;
 use super::extract::parse_json;
@@ -168,6 +168,29 @@ pub fn model_weights(
         })?)
 }
 
+/// The order and weights of a request's `discount` and `k`, looked up by
+/// their text first (a spec sent before, as sent, needs no parse), else
+/// parsed, computed and kept under both keys.
+fn spec_weights(
+    state: &AppState,
+    model: &LoadedModel,
+    discount: Option<&RawValue>,
+    k: Option<&RawValue>,
+) -> Result<(u32, Arc<Weights>), ApiError> {
+    let key = discount.map(|d| TextKey::new(model.uid(), d.get(), k.map(RawValue::get)));
+    if let Some((Order::Post(k), w)) = key.as_ref().and_then(|t| state.cache().get_text(t)) {
+        return Ok((k.get(), w));
+    }
+    let parsed = parse_spec(discount)?;
+    let order = order(model.model(), parse_k(k)?.as_ref())?;
+    let weights = model_weights(state, model, order, parsed)?;
+    if let Some(key) = key {
+        let k = Order::Post(PostK::saturating(order));
+        state.cache().insert_text(key, k, Arc::clone(&weights));
+    }
+    Ok((order, weights))
+}
+
 /// A request's row subset (`policies`) as indices in row order.
 fn subset(lib: &ModelLibrary, names: Option<&[String]>) -> Result<Option<Vec<usize>>, ApiError> {
     let Some(names) = names else {
@@ -281,10 +304,8 @@ pub fn decide(state: &AppState, model: &LoadedModel, bytes: &[u8]) -> Result<Vec
         &mut scratch,
         &mut obs,
     )?;
-    let discount = parse_spec(req.discount)?;
-    let k = order(lib, parse_k(req.k)?.as_ref())?;
+    let (k, weights) = spec_weights(state, model, req.discount, req.k)?;
     let rows = subset(lib, req.policies.as_deref())?;
-    let weights = model_weights(state, model, k, discount)?;
     let outputs = run(model, &obs, 1)?;
     let mut d = Decision::with_capacity(Order::Post(PostK::saturating(k)), lib.rows().len());
     decide_at(
