@@ -24,7 +24,7 @@ use super::td::TdEstimate;
 use super::transition::Transition;
 use crate::library::{Library, Numbers, Parts};
 use crate::maths::discount::{Order, PostK};
-use crate::maths::evaluate::evaluate_all;
+use crate::maths::evaluate::{evaluate_all, stack};
 use crate::maths::mdp::Mdp;
 use crate::maths::planning::make_policies;
 use crate::maths::policy::{Policy, PolicySpec};
@@ -206,19 +206,8 @@ impl Base {
                 let policies = derive_policies(lib, &mdp, derivs)?;
                 let evaluations =
                     evaluate_all(&mdp, &policies, lib.gammas(), lib.horizon(), lib.is_exact());
-                let (n, m, h) = (lib.n_states(), lib.gammas().len(), lib.horizon());
-                let mut values = Vec::with_capacity(policies.len() * n * m);
-                let mut g = Vec::with_capacity(if lib.is_exact() {
-                    policies.len() * n * h
-                } else {
-                    0
-                });
-                for e in evaluations {
-                    values.extend_from_slice(&e.values);
-                    if let Some(t) = e.timelines {
-                        g.extend_from_slice(&t);
-                    }
-                }
+                let h = lib.horizon();
+                let (values, timelines) = stack(evaluations, lib.is_exact());
                 Library::from_parts(Parts {
                     name: lib.name().to_string(),
                     description: lib.description().to_string(),
@@ -227,7 +216,7 @@ impl Base {
                     policies,
                     gammas: lib.gammas().to_vec(),
                     values: Numbers::F64(values),
-                    timelines: lib.is_exact().then_some(Numbers::F64(g)),
+                    timelines: timelines.map(Numbers::F64),
                     model: Some(model.document().clone()),
                     default_k: lib.default_k(),
                     horizon: h,

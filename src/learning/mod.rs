@@ -21,7 +21,6 @@ pub(crate) mod bytes;
 pub mod counts;
 pub mod estimate;
 pub(crate) mod log;
-pub(crate) mod metrics;
 pub(crate) mod runtime;
 pub(crate) mod snapshot;
 pub mod td;

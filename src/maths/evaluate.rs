@@ -283,6 +283,28 @@ pub fn evaluate_all(
     })
 }
 
+/// The evaluations of a library's policies as its arrays: values
+/// `[policy][state][j]` and, `with_timelines`, timelines `[policy][state][τ − 1]`.
+pub fn stack(
+    evaluations: Vec<PolicyEvaluation>,
+    with_timelines: bool,
+) -> (Vec<f64>, Option<Vec<f64>>) {
+    let values_len = evaluations.iter().map(|e| e.values.len()).sum();
+    let timelines_len = evaluations
+        .iter()
+        .filter_map(|e| e.timelines.as_ref().map(Vec::len))
+        .sum();
+    let mut values = Vec::with_capacity(values_len);
+    let mut g = Vec::with_capacity(timelines_len);
+    for e in evaluations {
+        values.extend_from_slice(&e.values);
+        if let Some(t) = e.timelines {
+            g.extend_from_slice(&t);
+        }
+    }
+    (values, with_timelines.then_some(g))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

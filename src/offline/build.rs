@@ -5,7 +5,7 @@
 
 use crate::library::{Library, Numbers, Parts, DEFAULT_K, MAX_HORIZON};
 use crate::maths::discount::Order;
-use crate::maths::evaluate::{default_gammas, evaluate, PolicyEvaluation};
+use crate::maths::evaluate::{default_gammas, evaluate, stack, PolicyEvaluation};
 use crate::maths::mdp::Mdp;
 use crate::maths::parallel::parallel_map;
 use crate::maths::planning::{default_spec, make_policies};
@@ -82,19 +82,8 @@ pub fn build(
     let gammas = default_gammas(opts.gammas, opts.horizon);
     let evaluations = evaluate_all(&mdp, &policies, &gammas, opts, progress);
 
-    let (n, h, m) = (mdp.n_states(), opts.horizon, gammas.len());
-    let mut values = Vec::with_capacity(policies.len() * n * m);
-    let mut g = Vec::with_capacity(if opts.timelines {
-        policies.len() * n * h
-    } else {
-        0
-    });
-    for e in evaluations {
-        values.extend_from_slice(&e.values);
-        if let Some(t) = e.timelines {
-            g.extend_from_slice(&t);
-        }
-    }
+    let h = opts.horizon;
+    let (values, timelines) = stack(evaluations, opts.timelines);
     let name = if mdp.name.is_empty() {
         name.to_string()
     } else {
@@ -113,7 +102,7 @@ pub fn build(
         policies,
         gammas,
         values: Numbers::F64(values),
-        timelines: opts.timelines.then_some(Numbers::F64(g)),
+        timelines: timelines.map(Numbers::F64),
         model: Some(doc.clone()),
         default_k: opts.k,
         horizon: h,

@@ -8,7 +8,7 @@ use super::cancel::Cancel;
 use super::error::ApiError;
 use super::registry::LoadedLibrary;
 use super::state::AppState;
-use crate::decision::{decide_into, AtState, Decision, DecisionView};
+use crate::decision::{decide_into, write_str, write_u64, AtState, Decision, DecisionView};
 use crate::library::Library;
 use crate::maths::discount::{Discount, Order};
 use axum::body::Body;
@@ -266,6 +266,20 @@ pub fn decide_counted(
     decide_with(loaded, s, k, weights, subset, &mut d);
     loaded.decisions().record(d.chosen);
     d
+}
+
+/// `{"episode", "t", "decision"}`, the decision written by `decision`
+/// (as decide writes it).
+pub fn episode_body(episode: &str, t: u64, decision: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
+    let mut out = Vec::with_capacity(512);
+    out.extend_from_slice(b"{\"episode\":");
+    write_str(&mut out, episode);
+    out.extend_from_slice(b",\"t\":");
+    write_u64(&mut out, t);
+    out.extend_from_slice(b",\"decision\":");
+    decision(&mut out);
+    out.push(b'}');
+    out
 }
 
 /// Appends the decision JSON of `d`, made at state `s` of `loaded`, echoing

@@ -126,7 +126,8 @@ impl Metrics {
     }
 }
 
-fn escape(label: &str) -> String {
+/// A label value as the exposition format writes it.
+pub(super) fn escape(label: &str) -> String {
     label
         .replace('\\', "\\\\")
         .replace('"', "\\\"")

@@ -50,6 +50,7 @@ mod grids;
 mod heads;
 mod ids;
 mod layers;
+mod learning_metrics;
 mod metrics;
 mod numbers;
 mod observations;

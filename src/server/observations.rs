@@ -17,7 +17,7 @@ use super::numbers::read_observation;
 use super::registry::LoadedModel;
 use super::state::AppState;
 use crate::decision::{decide_into, nesting_depth, Decision, DecisionView};
-use crate::decision::{write_f64, write_str, write_u64, KJson};
+use crate::decision::{write_f64, write_str, KJson};
 use crate::maths::discount::{Discount, Order, PostK};
 use crate::maths::InputError;
 use crate::model::{ModelLibrary, Outputs};
@@ -547,7 +547,7 @@ struct StepRequest<'a> {
     state: Option<&'a RawValue>,
 }
 
-/// `{"episode", "t", "decision"}`.
+/// `{"episode", "t", "decision"}` of a model library.
 fn episode_body(
     episode: &str,
     t: u64,
@@ -555,15 +555,7 @@ fn episode_body(
     outputs: &Outputs,
     d: &Decision,
 ) -> Vec<u8> {
-    let mut out = Vec::with_capacity(512);
-    out.extend_from_slice(b"{\"episode\":");
-    write_str(&mut out, episode);
-    out.extend_from_slice(b",\"t\":");
-    write_u64(&mut out, t);
-    out.extend_from_slice(b",\"decision\":");
-    write(model, outputs, 0, d, None, &mut out);
-    out.push(b'}');
-    out
+    super::decision::episode_body(episode, t, |out| write(model, outputs, 0, d, None, out))
 }
 
 /// The first step of an episode on a model library, checked and decided:

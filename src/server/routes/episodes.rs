@@ -2,9 +2,10 @@
 //! shifted by one step per call, on the library the episode started on.
 
 use crate::decision::Decision;
-use crate::decision::{write_str, write_u64};
 use crate::maths::discount::Discount;
-use crate::server::decision::{decide_at, json_response, resolve_k, resolve_state, write_decision};
+use crate::server::decision::{
+    self, decide_at, json_response, resolve_k, resolve_state, write_decision,
+};
 use crate::server::episode_table::Held;
 use crate::server::error::ApiError;
 use crate::server::extract::{JsonBytes, PathParam};
@@ -36,17 +37,9 @@ pub struct StepRequest {
     state: Value,
 }
 
-/// `{"episode", "t", "decision"}`, written as decide writes its decision.
+/// `{"episode", "t", "decision"}` of a tabular library.
 fn episode_body(episode: &str, t: u64, loaded: &LoadedLibrary, s: usize, d: &Decision) -> Vec<u8> {
-    let mut out = Vec::with_capacity(512);
-    out.extend_from_slice(b"{\"episode\":");
-    write_str(&mut out, episode);
-    out.extend_from_slice(b",\"t\":");
-    write_u64(&mut out, t);
-    out.extend_from_slice(b",\"decision\":");
-    write_decision(loaded, s, d, None, &mut out);
-    out.push(b'}');
-    out
+    decision::episode_body(episode, t, |out| write_decision(loaded, s, d, None, out))
 }
 
 /// `POST /v1/libraries/{id}/episodes` → 201 (an observation on a model library).

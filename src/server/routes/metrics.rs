@@ -15,7 +15,7 @@ pub async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
         {
             let mut text = state.render_metrics();
             if let Some(learning) = state.learning() {
-                text.push_str(&crate::learning::metrics::render(learning));
+                text.push_str(&crate::server::learning_metrics::render(learning));
             }
             text
         },
