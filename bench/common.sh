@@ -13,6 +13,21 @@ release_binary() {
   bin="$target_dir/release/fechner"
 }
 
+# need_wrk: installs wrk (Debian package wrk) where it is missing.
+need_wrk() {
+  command -v wrk >/dev/null 2>&1 && return 0
+  echo "installing wrk (Debian package wrk)" >&2
+  local sudo=""
+  [[ "$(id -u)" == 0 ]] || sudo="sudo"
+  $sudo apt-get update -qq
+  $sudo apt-get install -y -qq --no-install-recommends wrk >/dev/null
+}
+
+# free_port: prints a loopback TCP port free at the time of asking.
+free_port() {
+  python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
+}
+
 # wait_ready URL: waits up to 60 s for URL to answer 200.
 wait_ready() {
   local url="$1"

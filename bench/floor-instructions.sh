@@ -34,10 +34,6 @@ cleanup() {
 }
 trap cleanup EXIT
 
-free_port() {
-  python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
-}
-
 # drive PORT METHOD PATH BODY N: N requests over 8 keep-alive connections.
 drive() {
   python3 - "$@" <<'PY'

@@ -50,10 +50,6 @@ cleanup() {
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 
-free_port() {
-  python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
-}
-
 # start_fechner NAME [env assignments…]: fechner serve (built-in library) on a free port,
 # its log in $work/NAME.log; sets base_NAME.
 start_fechner() {

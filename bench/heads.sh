@@ -23,18 +23,12 @@ export MODEL_LIBRARY=mlp FECHNER_LIBRARY=fig5 DECIDE_STATE="0,0"
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/.." && pwd)"
 
-if ! command -v wrk >/dev/null 2>&1; then
-  echo "installing wrk (Debian package wrk)" >&2
-  sudo=""
-  [[ "$(id -u)" == 0 ]] || sudo="sudo"
-  $sudo apt-get update -qq
-  $sudo apt-get install -y -qq --no-install-recommends wrk >/dev/null
-fi
+# shellcheck source=bench/common.sh
+source "$here/common.sh"
+need_wrk
 command -v curl >/dev/null 2>&1 || { echo "curl is needed" >&2; exit 2; }
 command -v python3 >/dev/null 2>&1 || { echo "python3 is needed" >&2; exit 2; }
 
-# shellcheck source=bench/common.sh
-source "$here/common.sh"
 release_binary
 
 work="$(mktemp -d)"

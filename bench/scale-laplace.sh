@@ -38,7 +38,7 @@ file_bytes="$(stat -c %s "$lib")"
 array_bytes=$(( 8 * STATES * 64 * 4 + 8 * STATES * 4 + 64 * 8 ))
 cat "$lib" >/dev/null
 
-port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
+port="$(free_port)"
 echo "| run | start → /readyz (ms) | VmRSS (MiB) | VmRSS ÷ arrays |"
 echo "|---:|---:|---:|---:|"
 for run in $(seq 1 "$RUNS"); do

@@ -52,7 +52,7 @@ PY
 raw_bytes=$(( n_policies * n_states * (HORIZON + GAMMAS) * 8 ))
 
 # Load: process start to /readyz 200 (curl every 20 ms).
-port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
+port="$(free_port)"
 start_ns="$(date +%s%N)"
 NO_COLOR=1 RUST_LOG=warn,fechner=info "$bin" serve --addr "127.0.0.1:$port" --policies "$work/policies" >"$work/server.log" 2>&1 &
 server_pid=$!
