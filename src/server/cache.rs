@@ -237,19 +237,39 @@ impl WeightCache {
     pub fn insert_text(&self, key: TextKey, k: Order, weights: Arc<Weights>) {
         if self.capacity > 0 {
             if self.texts.len() >= self.capacity {
-                let mut rng = crate::maths::rng::SplitMix64::new(
-                    self.evictions.fetch_add(1, Ordering::Relaxed),
-                );
-                self.texts.retain(|_, _| rng.next_u64() & 1 == 0);
+                self.halve(&self.texts);
             }
             self.texts.insert(key, (k, weights));
         }
     }
 
+    /// The order and weights kept for a spec sent as this text, else
+    /// those `make` gives, then kept under the text.
+    ///
+    /// # Errors
+    /// Those of `make`.
+    pub fn by_text<E>(
+        &self,
+        key: TextKey,
+        make: impl FnOnce() -> Result<(Order, Arc<Weights>), E>,
+    ) -> Result<(Order, Arc<Weights>), E> {
+        if let Some(hit) = self.get_text(&key) {
+            return Ok(hit);
+        }
+        let (k, weights) = make()?;
+        self.insert_text(key, k, Arc::clone(&weights));
+        Ok((k, weights))
+    }
+
     fn evict(&self) {
+        self.halve(&self.map);
+    }
+
+    /// Drops about half of `map`'s entries, drawn anew on every eviction.
+    fn halve<K: Eq + std::hash::Hash, V>(&self, map: &DashMap<K, V, Hashing>) {
         let mut rng =
             crate::maths::rng::SplitMix64::new(self.evictions.fetch_add(1, Ordering::Relaxed));
-        self.map.retain(|_, _| rng.next_u64() & 1 == 0);
+        map.retain(|_, _| rng.next_u64() & 1 == 0);
     }
 
     /// Drops the entries of library instances no longer in `live`.

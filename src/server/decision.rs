@@ -106,13 +106,10 @@ pub fn spec_weights_blocking(
     cancel: &Cancel,
 ) -> Result<(Order, Arc<Weights>), ApiError> {
     let key = TextKey::new(loaded.uid(), discount.get(), k.map(RawValue::get));
-    if let Some(hit) = state.cache().get_text(&key) {
-        return Ok(hit);
-    }
-    let (order, parsed) = parse_spec(loaded.lib(), discount, k)?;
-    let weights = cached_weights(state, loaded, order, parsed, cancel)?;
-    state.cache().insert_text(key, order, Arc::clone(&weights));
-    Ok((order, weights))
+    state.cache().by_text(key, || {
+        let (order, parsed) = parse_spec(loaded.lib(), discount, k)?;
+        Ok((order, cached_weights(state, loaded, order, parsed, cancel)?))
+    })
 }
 
 /// A request's `state`, as 422 if unknown.

@@ -177,18 +177,25 @@ fn spec_weights(
     discount: Option<&RawValue>,
     k: Option<&RawValue>,
 ) -> Result<(u32, Arc<Weights>), ApiError> {
-    let key = discount.map(|d| TextKey::new(model.uid(), d.get(), k.map(RawValue::get)));
-    if let Some((Order::Post(k), w)) = key.as_ref().and_then(|t| state.cache().get_text(t)) {
-        return Ok((k.get(), w));
-    }
-    let parsed = parse_spec(discount)?;
-    let order = order(model.model(), parse_k(k)?.as_ref())?;
-    let weights = model_weights(state, model, order, parsed)?;
-    if let Some(key) = key {
-        let k = Order::Post(PostK::saturating(order));
-        state.cache().insert_text(key, k, Arc::clone(&weights));
-    }
-    Ok((order, weights))
+    let make = || -> Result<(Order, Arc<Weights>), ApiError> {
+        let parsed = parse_spec(discount)?;
+        let order = order(model.model(), parse_k(k)?.as_ref())?;
+        let weights = model_weights(state, model, order, parsed)?;
+        Ok((Order::Post(PostK::saturating(order)), weights))
+    };
+    // A missing spec has no text: it is refused by `parse_spec`.
+    let (order, weights) = match discount {
+        Some(d) => {
+            let key = TextKey::new(model.uid(), d.get(), k.map(RawValue::get));
+            state.cache().by_text(key, make)?
+        }
+        None => make()?,
+    };
+    // A model library answers Post orders only.
+    Ok((
+        order.post_k().unwrap_or_else(|| model.model().default_k()),
+        weights,
+    ))
 }
 
 /// A request's row subset (`policies`) as indices in row order.
