@@ -9,11 +9,13 @@
 
 mod file;
 mod flat;
+mod mapped;
 mod numbers;
 mod safetensors;
 
+pub use mapped::Mapped;
 pub use numbers::Numbers;
-pub use safetensors::F32_PRECISION;
+pub use safetensors::{F32_PRECISION, MAP_BYTES};
 
 use crate::maths::discount::{Discount, Order, PostK, MAX_K};
 use crate::maths::heads::Grid;

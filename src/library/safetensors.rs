@@ -13,11 +13,13 @@
 //! actions, policies as `[{"name"}]`, defaults, model; the timelines'
 //! horizon is the tensor's last dimension).
 //!
-//! Values and timelines keep their dtype in memory. A file is read tensor by
-//! tensor straight into the library's arrays (never whole into memory), a
-//! large tensor in parallel pieces, each checked finite as it arrives.
+//! Values and timelines keep their dtype in memory. A file of at least
+//! [`MAP_BYTES`] is mapped read-only and its values and timelines are read
+//! in place (checked finite in parallel pieces, never copied); a smaller one
+//! is read tensor by tensor straight into the library's arrays.
 
 use super::file::{horizon_of, RawDefaults};
+use super::mapped::{Mapped, MappedFile};
 use super::{distribution, laplace_grid, Library, LibraryError, Numbers, Parts, FORMAT};
 use crate::maths::policy::{Action, Policy};
 use crate::maths::InputError;
@@ -29,6 +31,7 @@ use std::borrow::Cow;
 use std::collections::HashMap;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
+use std::sync::Arc;
 
 /// Largest header accepted (the metadata holds the model: allow 100 MiB).
 const MAX_HEADER: u64 = 100 << 20;
@@ -37,8 +40,12 @@ const MAX_HEADER: u64 = 100 << 20;
 /// none: f32 rounding is 6e-8 relative.
 pub const F32_PRECISION: f64 = 1e-7;
 
-/// Tensors at least this large are read in parallel pieces.
+/// Tensors at least this large are read (or checked) in parallel pieces.
 const PARALLEL_BYTES: usize = 64 << 20;
+
+/// Files at least this large are mapped rather than read (below it, a copy
+/// costs little and the file may change freely once loaded).
+pub const MAP_BYTES: u64 = 64 << 20;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -72,11 +79,26 @@ impl MetaPolicy {
     }
 }
 
-/// Where tensor bytes come from: a slice holding the data section, or the
-/// file, at the data section's offset.
+/// Where tensor bytes come from: a slice holding the data section, the
+/// file at the data section's offset, or the file mapped whole.
 enum Data<'a> {
     Slice(&'a [u8]),
-    File { path: &'a Path, start: u64 },
+    File {
+        path: &'a Path,
+        start: u64,
+    },
+    Mapped {
+        file: &'a Arc<MappedFile>,
+        start: usize,
+    },
+}
+
+/// The `len` bytes of `data` from `begin`.
+fn bytes_at(data: &[u8], begin: usize, len: usize) -> Result<&[u8], String> {
+    begin
+        .checked_add(len)
+        .and_then(|end| data.get(begin..end))
+        .ok_or_else(|| "the data section is shorter than its header says".into())
 }
 
 impl Data<'_> {
@@ -84,11 +106,12 @@ impl Data<'_> {
     fn read(&self, begin: usize, out: &mut [u8]) -> Result<(), String> {
         match self {
             Data::Slice(data) => {
-                let src = begin
-                    .checked_add(out.len())
-                    .and_then(|end| data.get(begin..end))
-                    .ok_or("the data section is shorter than its header says")?;
-                out.copy_from_slice(src);
+                out.copy_from_slice(bytes_at(data, begin, out.len())?);
+                Ok(())
+            }
+            Data::Mapped { file, start } => {
+                let data = file.bytes().get(*start..).unwrap_or(&[]);
+                out.copy_from_slice(bytes_at(data, begin, out.len())?);
                 Ok(())
             }
             Data::File { path, start } => {
@@ -149,13 +172,55 @@ impl Data<'_> {
         Ok(out)
     }
 
-    /// A float tensor of dtype F32 or F64, kept in its dtype.
+    /// A float tensor of dtype F32 or F64, kept in its dtype: read in place
+    /// from a mapped file where its bytes allow, else copied.
     fn floats(&self, name: &str, info: &TensorInfo) -> Result<Numbers, String> {
+        if let Data::Mapped { file, start } = self {
+            let (begin, end) = info.data_offsets;
+            let (begin, end) = (start + begin, start + end);
+            let mapped = match info.dtype {
+                Dtype::F32 => Mapped::new(file, begin, end).map(Numbers::MappedF32),
+                _ => Mapped::new(file, begin, end).map(Numbers::MappedF64),
+            };
+            if let Some(numbers) = mapped {
+                file.read_ahead(begin, end - begin);
+                return match numbers.as_row() {
+                    crate::maths::rows::Row::F32(xs) => all_finite_parallel(xs),
+                    crate::maths::rows::Row::F64(xs) => all_finite_parallel(xs),
+                }
+                .then_some(numbers)
+                .ok_or_else(|| format!("tensor {name:?}: numbers must be finite"));
+            }
+        }
         match info.dtype {
             Dtype::F32 => self.numbers::<f32>(name, info).map(Numbers::F32),
             _ => self.numbers::<f64>(name, info).map(Numbers::F64),
         }
     }
+}
+
+/// Whether every one of `xs` is acceptable, checked in parallel pieces
+/// when they are large.
+fn all_finite_parallel<T: Checked + Sync>(xs: &[T]) -> bool {
+    let bytes = std::mem::size_of_val(xs);
+    let workers = if bytes >= PARALLEL_BYTES {
+        std::thread::available_parallelism().map_or(1, |n| n.get().min(8))
+    } else {
+        1
+    };
+    if workers <= 1 {
+        return T::all_ok(xs);
+    }
+    let per = xs.len().div_ceil(workers).max(1);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = xs
+            .chunks(per)
+            .map(|piece| scope.spawn(move || T::all_ok(piece)))
+            .collect();
+        handles
+            .into_iter()
+            .all(|h| h.join().unwrap_or(false))
+    })
 }
 
 /// What every number of a tensor must be: floats finite, integers anything.
@@ -255,6 +320,11 @@ pub(super) fn read_file(path: &Path, source: &str) -> Result<Library, LibraryErr
         .metadata()
         .map_err(|e| fail(format!("cannot read: {e}")))?
         .len();
+    if file_len >= MAP_BYTES {
+        if let Ok(mapped) = MappedFile::open(path) {
+            return read_mapped(&mapped, source);
+        }
+    }
     let mut first = [0u8; 8];
     let got = file
         .read(&mut first)
@@ -273,11 +343,25 @@ pub(super) fn read_file(path: &Path, source: &str) -> Result<Library, LibraryErr
 /// Reads a safetensors library from bytes.
 pub(super) fn read_slice(bytes: &[u8], source: &str) -> Result<Library, LibraryError> {
     let fail = |problem: String| LibraryError::new(source, problem);
-    let n = header_len(bytes, bytes.len() as u64).map_err(fail)?;
-    let header = bytes.get(8..8 + n).unwrap_or(&[]);
-    let data = bytes.get(8 + n..).unwrap_or(&[]);
-    let metadata = parse_header(header, data.len()).map_err(fail)?;
+    let (metadata, start) = slice_header(bytes).map_err(fail)?;
+    let data = bytes.get(start..).unwrap_or(&[]);
     from_tensors(&metadata, &Data::Slice(data)).map_err(fail)
+}
+
+/// Reads a safetensors library from a mapped file: its values and
+/// timelines stay in the file.
+fn read_mapped(file: &Arc<MappedFile>, source: &str) -> Result<Library, LibraryError> {
+    let fail = |problem: String| LibraryError::new(source, problem);
+    let (metadata, start) = slice_header(file.bytes()).map_err(fail)?;
+    from_tensors(&metadata, &Data::Mapped { file, start }).map_err(fail)
+}
+
+/// The checked header of safetensors `bytes`, and where their data starts.
+fn slice_header(bytes: &[u8]) -> Result<(Metadata, usize), String> {
+    let n = header_len(bytes, bytes.len() as u64)?;
+    let header = bytes.get(8..8 + n).unwrap_or(&[]);
+    let data_len = bytes.len().saturating_sub(8 + n);
+    Ok((parse_header(header, data_len)?, 8 + n))
 }
 
 fn need<'m>(t: Option<&'m TensorInfo>, name: &str) -> Result<&'m TensorInfo, String> {
@@ -532,6 +616,16 @@ fn numbers_tensor(numbers: &Numbers, shape: Vec<usize>) -> Tensor<'_> {
             dtype: Dtype::F32,
             shape,
             bytes: le_bytes(v),
+        },
+        Numbers::MappedF64(m) => Tensor {
+            dtype: Dtype::F64,
+            shape,
+            bytes: le_bytes(m.as_slice()),
+        },
+        Numbers::MappedF32(m) => Tensor {
+            dtype: Dtype::F32,
+            shape,
+            bytes: le_bytes(m.as_slice()),
         },
     }
 }

@@ -553,3 +553,93 @@ fn logged_transitions_of_another_policy() {
         Err(LearnError::Mdp(_))
     ));
 }
+
+/// A Laplace-only library whose f32 values fill `bytes` bytes at least:
+/// 8 policies × 64 γ, values drawn in (0, 1) from a fixed seed.
+fn large_f32_library(bytes: usize) -> Library {
+    use fechner::library::{Numbers, Parts};
+    use fechner::maths::policy::{Action, Policy};
+    let (p, m) = (8, 64);
+    let n = bytes.div_ceil(p * m * 4);
+    let mut rng = SplitMix64::new(11);
+    let values: Vec<f32> = (0..p * n * m).map(|_| rng.next_f64() as f32).collect();
+    Library::from_parts(Parts {
+        name: "large".into(),
+        description: String::new(),
+        states: (0..n).map(|s| format!("s{s}")).collect(),
+        actions: vec!["go".into()],
+        policies: (0..p)
+            .map(|i| Policy {
+                name: format!("P{i}"),
+                actions: vec![Action::Det(0); n],
+            })
+            .collect(),
+        gammas: default_gammas(m, 256),
+        values: Numbers::F32(values),
+        timelines: None,
+        model: None,
+        default_k: Order::Post(PostK::new(10).unwrap()),
+        horizon: 256,
+        precision: Some(fechner::library::F32_PRECISION),
+    })
+    .unwrap()
+}
+
+/// A safetensors file of at least `MAP_BYTES` is read in place (mapped): the
+/// same numbers and the same values at every spec as the same bytes copied.
+/// A non-finite number in it is refused as in a copied file, and a file whose
+/// data is not aligned for its dtype (a header padded by hand to an odd
+/// length) is copied instead of mapped, with the same numbers.
+#[test]
+fn a_large_safetensors_file_is_mapped_with_the_same_decisions() {
+    use fechner::library::{Numbers, MAP_BYTES};
+    let lib = large_f32_library(MAP_BYTES as usize);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("large.safetensors");
+    lib.save(&path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let copied = Library::from_safetensors_slice(&bytes, "large.safetensors").unwrap();
+    assert!(matches!(copied.values(), Numbers::F32(_)));
+    let mapped = Library::load(&path).unwrap();
+    assert!(matches!(mapped.values(), Numbers::MappedF32(_)));
+    assert_eq!(mapped, copied);
+    assert_eq!(mapped, lib);
+    let n = lib.n_states();
+    for d in specs() {
+        let w = mapped.weights(&d, mapped.default_k()).unwrap();
+        assert_eq!(w, copied.weights(&d, copied.default_k()).unwrap());
+        for s in [0, 1, n / 2, n - 1] {
+            for pol in 0..lib.policies().len() {
+                let (a, b) = (mapped.value(s, pol, &w), copied.value(s, pol, &w));
+                assert_eq!(a.to_bits(), b.to_bits(), "{d:?} at s{s}, P{pol}");
+            }
+        }
+    }
+
+    // A NaN in the values, at the last state.
+    let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: Value = serde_json::from_slice(&bytes[8..8 + header_len]).unwrap();
+    let values_end = header["values"]["data_offsets"][1].as_u64().unwrap() as usize;
+    let mut nan = bytes.clone();
+    let at = 8 + header_len + values_end - 4;
+    nan[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    let bad = dir.path().join("nan.safetensors");
+    std::fs::write(&bad, &nan).unwrap();
+    let e = Library::load(&bad).unwrap_err();
+    assert!(e.source.ends_with("nan.safetensors"), "{e}");
+    assert!(
+        e.problem.contains("\"values\": numbers must be finite"),
+        "{e}"
+    );
+
+    // The header one byte longer: data at an odd offset.
+    let mut odd = ((header_len + 1) as u64).to_le_bytes().to_vec();
+    odd.extend_from_slice(&bytes[8..8 + header_len]);
+    odd.push(b' ');
+    odd.extend_from_slice(&bytes[8 + header_len..]);
+    let unaligned = dir.path().join("odd.safetensors");
+    std::fs::write(&unaligned, &odd).unwrap();
+    let back = Library::load(&unaligned).unwrap();
+    assert!(matches!(back.values(), Numbers::F32(_)));
+    assert_eq!(back, lib);
+}
