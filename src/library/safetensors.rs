@@ -299,11 +299,17 @@ fn check_ranges(header: &[u8], data_len: usize) -> Result<(), String> {
 }
 
 /// Parses and checks the header against a data section of `data_len` bytes.
+/// The plainer account of bad ranges is looked for only when the header is
+/// refused (the header of a large library holds its state labels: it is
+/// parsed once where it is good).
 fn parse_header(header: &[u8], data_len: usize) -> Result<Metadata, String> {
-    check_ranges(header, data_len)?;
-    let metadata: Metadata =
-        serde_json::from_slice(header).map_err(|e| format!("bad safetensors header: {e}"))?;
+    let metadata: Metadata = serde_json::from_slice(header).map_err(|e| {
+        check_ranges(header, data_len)
+            .err()
+            .unwrap_or_else(|| format!("bad safetensors header: {e}"))
+    })?;
     if metadata.data_len() != data_len {
+        check_ranges(header, data_len)?;
         return Err(format!(
             "bad safetensors header: its tensors cover {} bytes of data, the file holds {data_len}",
             metadata.data_len()
@@ -401,9 +407,15 @@ fn from_tensors(metadata: &Metadata, data: &Data<'_>) -> Result<Library, String>
         .as_ref()
         .and_then(|m| m.get("fechner"))
         .ok_or("__metadata__ has no \"fechner\" document (a JSON string)")?;
-    let mut de = serde_json::Deserializer::from_str(text);
-    let meta: Meta = serde_path_to_error::deserialize(&mut de)
-        .map_err(|e| format!("__metadata__.fechner: {}: {}", e.path(), e.inner()))?;
+    // Read without tracking paths (the document may list 10^6 states); read
+    // again with them only to say where a refused document went wrong.
+    let meta: Meta = serde_json::from_str(text).map_err(|_| {
+        let mut de = serde_json::Deserializer::from_str(text);
+        match serde_path_to_error::deserialize::<_, Meta>(&mut de) {
+            Err(e) => format!("__metadata__.fechner: {}: {}", e.path(), e.inner()),
+            Ok(_) => "__metadata__.fechner: not a library document".into(),
+        }
+    })?;
     if meta.format != FORMAT {
         return Err(format!("format: must be {FORMAT:?}, got {:?}", meta.format));
     }
