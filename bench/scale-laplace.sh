@@ -5,7 +5,8 @@
 # own). Then `fechner serve` on it, RUNS times: time from process start to /readyz 200 and
 # resident memory (VmRSS) against the bytes of the arrays as stored, with the file in the
 # page cache (it is read once before the first run); and one decision checked against the
-# values in the file.
+# values in the file: numpy applies the spec's coefficients (POST /v1/weights for the file's
+# grid) to the file's rows.
 #
 # Usage: bench/scale-laplace.sh
 # Environment: STATES (1000000), RUNS (3), KEEP (a directory to keep the library in and
@@ -61,6 +62,26 @@ for run in $(seq 1 "$RUNS"); do
     curl -sS --fail-with-body -o "$work/decision.json" \
       --json "{\"state\": \"s$(( STATES / 2 ))\", \"discount\": {\"kind\": \"horizon\", \"steps\": 40}}" \
       "http://127.0.0.1:$port/v1/libraries/laplace/decide"
+    # The same spec's coefficients for the file's grid (POST /v1/weights, reference §7.11):
+    # applied to the file's rows by numpy below, they must give the decision's values.
+    "$work/venv/bin/python" - "$lib" "$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["k"])' "$work/decision.json")" \
+      >"$work/weights-request.json" <<'PY'
+import json, struct, sys
+import numpy as np
+with open(sys.argv[1], "rb") as f:
+    n = struct.unpack("<Q", f.read(8))[0]
+    header = json.loads(f.read(n))
+    start = 8 + n
+    begin, end = header["gammas"]["data_offsets"]
+    f.seek(start + begin)
+    gammas = np.frombuffer(f.read(end - begin), dtype="<f8")
+defaults = json.loads(header["__metadata__"]["fechner"]).get("defaults", {})
+print(json.dumps({"gammas": [float(g) for g in gammas], "discount": {"kind": "horizon", "steps": 40},
+                  "precision": defaults.get("precision", 1e-7), "horizon": defaults["horizon"],
+                  "k": int(sys.argv[2])}))
+PY
+    curl -sS --fail-with-body -o "$work/weights.json" --json @"$work/weights-request.json" \
+      "http://127.0.0.1:$port/v1/weights"
   fi
   stop_pids "$server_pid"
   server_pid=""
@@ -70,9 +91,25 @@ done
 echo
 echo "library: $STATES states × 8 policies × 64 γ, float32; file $(( file_bytes / 1048576 )) MiB," \
   "arrays as stored $(( array_bytes / 1048576 )) MiB; load average $(cut -d' ' -f1-3 /proc/loadavg)"
-python3 - "$work/decision.json" "s$(( STATES / 2 ))" <<'PY'
-import json, sys
-d = json.load(open(sys.argv[1]))
-assert d["state"] == sys.argv[2] and len(d["values"]) == 8, d
-print(f"decision at {sys.argv[2]}: policy {d['policy']}, value {d['value']:.6f}, k = {d['k']}")
+"$work/venv/bin/python" - "$lib" "$work/decision.json" "$work/weights.json" "$(( STATES / 2 ))" <<'PY'
+import json, struct, sys
+import numpy as np
+lib, decision, weights, s = sys.argv[1], json.load(open(sys.argv[2])), json.load(open(sys.argv[3])), int(sys.argv[4])
+with open(lib, "rb") as f:
+    n = struct.unpack("<Q", f.read(8))[0]
+    header = json.loads(f.read(n))
+values = np.memmap(lib, dtype="<f4", mode="r", offset=8 + n + header["values"]["data_offsets"][0],
+                   shape=tuple(header["values"]["shape"]))
+c = np.array(weights["coefficients"])
+rows = values[:, s, :].astype(np.float64)
+expected = rows @ c
+scale = np.abs(rows) @ np.abs(c)  # what rounding in the sum is relative to
+got = np.array([v["value"] for v in decision["values"]])
+assert decision["state"] == f"s{s}" and got.shape == expected.shape, decision
+worst = float(np.max(np.abs(got - expected) / scale))
+assert worst < 1e-12, (got, expected)
+assert decision["policy"] == f"P{int(np.argmax(expected))}", decision
+print(f"decision at s{s}: policy {decision['policy']}, value {decision['value']:.6f}, k = {decision['k']};"
+      f" its 8 values are the file's row times POST /v1/weights' coefficients, computed by numpy"
+      f" (largest difference {worst:.1e} of Σ|c·V|)")
 PY
