@@ -97,6 +97,18 @@ pub struct Parts {
 /// bound on their error per unit of `Σ_τ |g(τ)|` (`None`: exact weights).
 pub type BoundedWeights = (Vec<f64>, Option<f64>);
 
+/// How a safetensors library file is read (reference §5.5).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Reading {
+    /// A file of at least [`MAP_BYTES`] is mapped read-only and its values
+    /// and timelines are read in place; a smaller one is copied.
+    #[default]
+    MapLarge,
+    /// Every file is copied into memory (for files that may be rewritten in
+    /// place while served, or file systems where mapping is unwise).
+    Copy,
+}
+
 /// A validated policy library in memory. Once it exists it is valid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Library {
@@ -347,14 +359,23 @@ impl Library {
     }
 
     /// Loads and validates a library file. The encoding is chosen by the
-    /// extension: `.safetensors`, else JSON.
+    /// extension: `.safetensors`, else JSON. A large safetensors file is
+    /// mapped ([`Reading::MapLarge`]).
     ///
     /// # Errors
     /// The file's name and the first problem.
     pub fn load(path: &Path) -> Result<Library, LibraryError> {
+        Library::load_with(path, Reading::default())
+    }
+
+    /// [`Library::load`], reading a safetensors file as `reading` says.
+    ///
+    /// # Errors
+    /// The file's name and the first problem.
+    pub fn load_with(path: &Path, reading: Reading) -> Result<Library, LibraryError> {
         let source = path.display().to_string();
         if is_safetensors(path) {
-            return safetensors::read_file(path, &source);
+            return safetensors::read_file(path, &source, reading);
         }
         let bytes = std::fs::read(path)
             .map_err(|e| LibraryError::new(&source, format!("cannot read: {e}")))?;

@@ -20,7 +20,7 @@
 
 use super::file::{horizon_of, RawDefaults};
 use super::mapped::{Mapped, MappedFile};
-use super::{distribution, laplace_grid, Library, LibraryError, Numbers, Parts, FORMAT};
+use super::{distribution, laplace_grid, Library, LibraryError, Numbers, Parts, Reading, FORMAT};
 use crate::maths::policy::{Action, Policy};
 use crate::maths::InputError;
 use ::safetensors::tensor::{Metadata, TensorInfo};
@@ -217,9 +217,7 @@ fn all_finite_parallel<T: Checked + Sync>(xs: &[T]) -> bool {
             .chunks(per)
             .map(|piece| scope.spawn(move || T::all_ok(piece)))
             .collect();
-        handles
-            .into_iter()
-            .all(|h| h.join().unwrap_or(false))
+        handles.into_iter().all(|h| h.join().unwrap_or(false))
     })
 }
 
@@ -319,14 +317,18 @@ fn parse_header(header: &[u8], data_len: usize) -> Result<Metadata, String> {
 }
 
 /// Reads a safetensors library file.
-pub(super) fn read_file(path: &Path, source: &str) -> Result<Library, LibraryError> {
+pub(super) fn read_file(
+    path: &Path,
+    source: &str,
+    reading: Reading,
+) -> Result<Library, LibraryError> {
     let fail = |problem: String| LibraryError::new(source, problem);
     let mut file = std::fs::File::open(path).map_err(|e| fail(format!("cannot read: {e}")))?;
     let file_len = file
         .metadata()
         .map_err(|e| fail(format!("cannot read: {e}")))?
         .len();
-    if file_len >= MAP_BYTES {
+    if reading == Reading::MapLarge && file_len >= MAP_BYTES {
         if let Ok(mapped) = MappedFile::open(path) {
             return read_mapped(&mapped, source);
         }

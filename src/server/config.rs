@@ -7,6 +7,7 @@ use crate::learning::{
     LearnSettings, LogTarget, DEFAULT_PUBLISH_EVERY, DEFAULT_PUBLISH_INTERVAL_SECS,
     DEFAULT_SNAPSHOT_EVERY,
 };
+use crate::library::Reading;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -74,6 +75,9 @@ pub struct Config {
     /// Learning while serving; `None` (the default) leaves the transitions
     /// route answering 404.
     pub learn: Option<LearnConfig>,
+    /// How safetensors library files are read: large ones mapped (the
+    /// default) or every one copied.
+    pub reading: Reading,
 }
 
 impl Default for Config {
@@ -90,6 +94,7 @@ impl Default for Config {
             max_concurrent_requests: DEFAULT_MAX_CONCURRENT_REQUESTS,
             cors_origins: Vec::new(),
             learn: None,
+            reading: Reading::MapLarge,
         }
     }
 }
@@ -130,6 +135,9 @@ pub struct ServeArgs {
     /// Bearer token for POST /admin/reload; the admin routes answer 404 without one.
     #[arg(long, env = "FECHNER_ADMIN_TOKEN", hide_env_values = true)]
     pub admin_token: Option<String>,
+    /// Copy every safetensors library into memory instead of mapping files of 64 MiB or more (for files rewritten in place while served).
+    #[arg(long, env = "FECHNER_COPY_LIBRARIES")]
+    pub copy_libraries: bool,
     /// Log format; the level follows RUST_LOG (default info).
     #[arg(long, env = "FECHNER_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
     pub log_format: LogFormat,
@@ -268,6 +276,11 @@ impl ServeArgs {
                     },
                 },
             }),
+            reading: if self.copy_libraries {
+                Reading::Copy
+            } else {
+                Reading::MapLarge
+            },
         }
     }
 

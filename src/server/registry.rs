@@ -4,7 +4,7 @@
 
 use super::cancel::Cancel;
 use super::metrics::DecisionCounters;
-use crate::library::{Library, LibraryError};
+use crate::library::{Library, LibraryError, Reading};
 use crate::model::ModelLibrary;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -278,14 +278,19 @@ pub const REFERENCE_ID: &str = "fig5";
 /// # Errors
 /// A file that fails to load, two files with one stem, or no library file.
 pub fn load_set(dir: &Path) -> Result<LibrarySet, LibraryError> {
-    load_set_until(dir, &Cancel::never())
+    load_set_until(dir, Reading::default(), &Cancel::never())
 }
 
-/// [`load_set`], giving up between files once `cancel` says so.
+/// [`load_set`], reading safetensors files as `reading` says, giving up
+/// between files once `cancel` says so.
 ///
 /// # Errors
 /// As [`load_set`], and an abandoned load.
-pub fn load_set_until(dir: &Path, cancel: &Cancel) -> Result<LibrarySet, LibraryError> {
+pub fn load_set_until(
+    dir: &Path,
+    reading: Reading,
+    cancel: &Cancel,
+) -> Result<LibrarySet, LibraryError> {
     let fail =
         |source: &Path, problem: String| LibraryError::new(source.display().to_string(), problem);
     if !dir.exists() {
@@ -348,7 +353,7 @@ pub fn load_set_until(dir: &Path, cancel: &Cancel) -> Result<LibrarySet, Library
             ));
         }
         if crate::library::is_safetensors(&path) {
-            set.tables.push((id, Library::load(&path)?));
+            set.tables.push((id, Library::load_with(&path, reading)?));
             continue;
         }
         let source = path.display().to_string();

@@ -2,9 +2,10 @@
 //! bounded drain at shutdown.
 
 use super::app::run;
+use super::cancel::Cancel;
 use super::config::{LogFormat, ServeArgs};
 use super::metrics::ReloadTrigger;
-use super::registry::load_set;
+use super::registry::load_set_until;
 use super::request_log;
 use super::state::AppState;
 use std::process::ExitCode;
@@ -96,17 +97,21 @@ fn log_loaded(id: &str, lib: &crate::library::Library) {
 async fn serve(args: ServeArgs) -> ExitCode {
     let config = args.config();
     let dir = config.policies_dir.clone();
-    let set = match tokio::task::spawn_blocking(move || load_set(&dir)).await {
-        Ok(Ok(libs)) => libs,
-        Ok(Err(e)) => {
-            tracing::error!("{e}");
-            return ExitCode::FAILURE;
-        }
-        Err(e) => {
-            tracing::error!("loading the libraries failed: {e}");
-            return ExitCode::FAILURE;
-        }
-    };
+    let reading = config.reading;
+    let set =
+        match tokio::task::spawn_blocking(move || load_set_until(&dir, reading, &Cancel::never()))
+            .await
+        {
+            Ok(Ok(libs)) => libs,
+            Ok(Err(e)) => {
+                tracing::error!("{e}");
+                return ExitCode::FAILURE;
+            }
+            Err(e) => {
+                tracing::error!("loading the libraries failed: {e}");
+                return ExitCode::FAILURE;
+            }
+        };
     if !config.policies_dir.exists() {
         tracing::info!(
             dir = %config.policies_dir.display(),

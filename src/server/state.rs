@@ -257,7 +257,8 @@ impl AppState {
         // Dropped with this future (a timed-out or abandoned admin request):
         // the load stops between files and nothing is installed.
         let (cancel, _stops_when_dropped) = Cancel::new();
-        let libs = tokio::task::spawn_blocking(move || load_set_until(&dir, &cancel))
+        let reading = self.0.config.reading;
+        let libs = tokio::task::spawn_blocking(move || load_set_until(&dir, reading, &cancel))
             .await
             .map_err(|e| {
                 LibraryError::new(

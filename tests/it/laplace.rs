@@ -586,13 +586,14 @@ fn large_f32_library(bytes: usize) -> Library {
 }
 
 /// A safetensors file of at least `MAP_BYTES` is read in place (mapped): the
-/// same numbers and the same values at every spec as the same bytes copied.
+/// same numbers and the same values at every spec as the same bytes copied
+/// (from memory, or from the file with `Reading::Copy`).
 /// A non-finite number in it is refused as in a copied file, and a file whose
 /// data is not aligned for its dtype (a header padded by hand to an odd
 /// length) is copied instead of mapped, with the same numbers.
 #[test]
 fn a_large_safetensors_file_is_mapped_with_the_same_decisions() {
-    use fechner::library::{Numbers, MAP_BYTES};
+    use fechner::library::{Numbers, Reading, MAP_BYTES};
     let lib = large_f32_library(MAP_BYTES as usize);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("large.safetensors");
@@ -603,6 +604,9 @@ fn a_large_safetensors_file_is_mapped_with_the_same_decisions() {
     let mapped = Library::load(&path).unwrap();
     assert!(matches!(mapped.values(), Numbers::MappedF32(_)));
     assert_eq!(mapped, copied);
+    let read = Library::load_with(&path, Reading::Copy).unwrap();
+    assert!(matches!(read.values(), Numbers::F32(_)));
+    assert_eq!(read, copied);
     assert_eq!(mapped, lib);
     let n = lib.n_states();
     for d in specs() {
@@ -642,4 +646,59 @@ fn a_large_safetensors_file_is_mapped_with_the_same_decisions() {
     let back = Library::load(&unaligned).unwrap();
     assert!(matches!(back.values(), Numbers::F32(_)));
     assert_eq!(back, lib);
+}
+
+/// Kibibytes of `field` (`RssFile`, `RssAnon`) in a process's status.
+fn status_kib(pid: u32, field: &str) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let line = status
+        .lines()
+        .find(|l| l.starts_with(&format!("{field}:")))
+        .unwrap_or_else(|| panic!("no {field} in {status}"));
+    line.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+/// `fechner serve` maps a large safetensors library (its values count as
+/// file pages, not as the process's own memory) and with `--copy-libraries`
+/// copies it (its own memory); both answer the same decisions.
+#[tokio::test]
+async fn serve_maps_a_large_library_unless_told_to_copy() {
+    use crate::support::binary::Serve;
+    use fechner::library::MAP_BYTES;
+    let lib = large_f32_library(MAP_BYTES as usize);
+    let dir = tempfile::tempdir().unwrap();
+    lib.save(&dir.path().join("large.safetensors")).unwrap();
+    let values_kib = MAP_BYTES / 1024;
+    let body = serde_json::json!({"state": "s777", "discount": {"kind": "horizon", "steps": 40}});
+    let client = reqwest::Client::new();
+    let mut answers = Vec::new();
+    for copy in [false, true] {
+        let mut serve = Serve::new(dir.path());
+        if copy {
+            serve = serve.args(["--copy-libraries"]);
+        }
+        let server = serve.start();
+        let answer: Value = client
+            .post(format!("{}/v1/libraries/large/decide", server.base))
+            .json(&body)
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let (file, anon) = (
+            status_kib(server.pid(), "RssFile"),
+            status_kib(server.pid(), "RssAnon"),
+        );
+        if copy {
+            assert!(anon >= values_kib, "copied: RssAnon {anon} KiB");
+        } else {
+            assert!(file >= values_kib, "mapped: RssFile {file} KiB");
+            assert!(anon < values_kib, "mapped: RssAnon {anon} KiB");
+        }
+        answers.push(answer);
+    }
+    assert_eq!(answers[0], answers[1]);
+    assert_eq!(answers[0]["state"], "s777", "{}", answers[0]);
 }
