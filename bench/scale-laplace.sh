@@ -3,10 +3,11 @@
 # STATES states × 8 policies × 64 γ of V_γ in float32 (10^6 states: 1.95 GiB of values),
 # written as safetensors by bench/laplace_library.py (numpy, in a virtual environment of its
 # own). Then `fechner serve` on it, RUNS times: time from process start to /readyz 200 and
-# resident memory (VmRSS) against the bytes of the arrays as stored, with the file in the
-# page cache (it is read once before the first run); and one decision checked against the
-# values in the file: numpy applies the spec's coefficients (POST /v1/weights for the file's
-# grid) to the file's rows.
+# resident memory (VmRSS, and the part of it that is file pages: the mapped library and the
+# binary) against the bytes of the arrays as stored, with the file in the page cache (it is
+# read once before the first run); and one decision checked against the values in the file:
+# numpy applies the spec's coefficients (POST /v1/weights for the file's grid) to the file's
+# rows.
 #
 # Usage: bench/scale-laplace.sh
 # Environment: STATES (1000000), RUNS (3), KEEP (a directory to keep the library in and
@@ -40,8 +41,8 @@ array_bytes=$(( 8 * STATES * 64 * 4 + 8 * STATES * 4 + 64 * 8 ))
 cat "$lib" >/dev/null
 
 port="$(free_port)"
-echo "| run | start → /readyz (ms) | VmRSS (MiB) | VmRSS ÷ arrays |"
-echo "|---:|---:|---:|---:|"
+echo "| run | start → /readyz (ms) | VmRSS (MiB) | of which file pages (MiB) | VmRSS ÷ arrays |"
+echo "|---:|---:|---:|---:|---:|"
 for run in $(seq 1 "$RUNS"); do
   start_ns="$(date +%s%N)"
   NO_COLOR=1 RUST_LOG=warn "$bin" serve --addr "127.0.0.1:$port" --policies "$work/policies" \
@@ -58,6 +59,7 @@ for run in $(seq 1 "$RUNS"); do
   done
   [[ -n "$ready" ]] || { echo "not ready within 30 s" >&2; exit 1; }
   rss_kb="$(awk '/^VmRSS:/ { print $2 }' "/proc/$server_pid/status")"
+  file_kb="$(awk '/^RssFile:/ { print $2 }' "/proc/$server_pid/status")"
   if [[ "$run" == 1 ]]; then
     curl -sS --fail-with-body -o "$work/decision.json" \
       --json "{\"state\": \"s$(( STATES / 2 ))\", \"discount\": {\"kind\": \"horizon\", \"steps\": 40}}" \
@@ -85,8 +87,9 @@ PY
   fi
   stop_pids "$server_pid"
   server_pid=""
-  awk -v run="$run" -v ms="$(( (ready - start_ns) / 1000000 ))" -v kb="$rss_kb" -v arrays="$array_bytes" \
-    'BEGIN { printf "| %d | %d | %.0f | %.2f |\n", run, ms, kb / 1024, kb * 1024 / arrays }'
+  awk -v run="$run" -v ms="$(( (ready - start_ns) / 1000000 ))" -v kb="$rss_kb" -v fkb="$file_kb" \
+    -v arrays="$array_bytes" \
+    'BEGIN { printf "| %d | %d | %.0f | %.0f | %.2f |\n", run, ms, kb / 1024, fkb / 1024, kb * 1024 / arrays }'
 done
 echo
 echo "library: $STATES states × 8 policies × 64 γ, float32; file $(( file_bytes / 1048576 )) MiB," \
