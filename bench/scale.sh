@@ -5,11 +5,20 @@
 # resident memory (VmRSS) against the raw size of the arrays, and the wrk load of
 # bench/load.sh against it.
 #
-# Usage: bench/scale.sh
+# Usage: bench/scale.sh             (the gridworld above)
+#        CASE=laplace bench/scale.sh (a Laplace-only library of 10^6 states × 8 policies ×
+#                                     64 γ in float32: bench/scale-laplace.sh)
 # Environment: SIZE (317), HORIZON (256), DURATION (seconds per wrk run, 10), KEEP (a
 #              directory to keep the library in and reuse it; default: a temporary one),
-#              CARGO_TARGET_DIR, SKIP_BUILD (unset).
+#              CARGO_TARGET_DIR, SKIP_BUILD (unset); for CASE=laplace, those of
+#              bench/scale-laplace.sh.
 set -euo pipefail
+
+case "${CASE:-grid}" in
+  grid) ;;
+  laplace) exec "$(dirname "${BASH_SOURCE[0]}")/scale-laplace.sh" ;;
+  *) echo "CASE must be grid or laplace" >&2; exit 2 ;;
+esac
 
 SIZE="${SIZE:-317}"
 HORIZON="${HORIZON:-256}"
