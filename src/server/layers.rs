@@ -1,6 +1,9 @@
-//! The request pipeline: one layer around every route and the fallback, in
-//! place of a stack of middleware, each of which would box its service and
-//! its future and read the request again.
+//! The request pipeline: one service around the whole router, in place of a
+//! stack of middleware, each of which would box its service and its future
+//! and read the request again. Its future is a plain struct around the
+//! router's (no allocation), and the route a request is counted under is
+//! found by the pipeline's own matcher of the router's templates (see
+//! [`App::new`]), not by the router storing it in every request.
 //!
 //! For every request, in one future: the request id (`x-request-id`, the
 //! client's or a new one), a declared body above the route's limit (413 at
@@ -19,26 +22,29 @@ use super::error::{ApiError, ErrorKind};
 use super::metrics::UNMATCHED;
 use super::request_log;
 use super::state::AppState;
-use axum::extract::{MatchedPath, Request};
+use axum::extract::Request;
 use axum::http::{HeaderName, HeaderValue, Method};
 use axum::response::{IntoResponse, Response};
+use axum::routing::future::RouteFuture;
+use axum::Router;
 use std::convert::Infallible;
 use std::future::Future;
 use std::hash::{BuildHasher, Hasher};
 use std::pin::Pin;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 use std::task::{Context, Poll};
 use std::time::Instant;
-use tower::{Layer, Service};
+use tower::Service;
 
 /// The request id header.
 pub static X_REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 
-/// A new request id: 16 hex digits drawn once per process from its randomly
-/// keyed hasher, then 16 of a counter. Unique within the process and, by the
-/// random half, across restarts and replicas; made without a system call.
-pub fn new_request_id() -> HeaderValue {
+/// A new request id, its digits also left in `id`: 16 hex digits drawn once
+/// per process from its randomly keyed hasher, then 16 of a counter. Unique
+/// within the process and, by the random half, across restarts and
+/// replicas; made without a system call.
+fn fresh_id(id: &mut [u8; 32]) -> HeaderValue {
     static PREFIX: OnceLock<[u8; 16]> = OnceLock::new();
     static NEXT: AtomicU64 = AtomicU64::new(0);
     let prefix = PREFIX.get_or_init(|| {
@@ -46,18 +52,27 @@ pub fn new_request_id() -> HeaderValue {
         h.write_u64(u64::from(std::process::id()));
         hex16(h.finish())
     });
-    let mut id = [0u8; 32];
     id[..16].copy_from_slice(prefix);
     id[16..].copy_from_slice(&hex16(NEXT.fetch_add(1, Ordering::Relaxed)));
     // Hex digits are always a valid header value.
-    HeaderValue::from_bytes(&id).unwrap_or_else(|_| HeaderValue::from_static("0"))
+    HeaderValue::from_bytes(id).unwrap_or_else(|_| HeaderValue::from_static("0"))
 }
 
+/// `n` in 16 hex digits, a byte (two digits) at a time.
 fn hex16(n: u64) -> [u8; 16] {
-    const DIGITS: &[u8; 16] = b"0123456789abcdef";
+    const PAIRS: [[u8; 2]; 256] = {
+        const DIGITS: &[u8; 16] = b"0123456789abcdef";
+        let mut t = [[0u8; 2]; 256];
+        let mut i = 0;
+        while i < 256 {
+            t[i] = [DIGITS[i >> 4], DIGITS[i & 0xf]];
+            i += 1;
+        }
+        t
+    };
     let mut out = [0u8; 16];
-    for (i, d) in out.iter_mut().enumerate() {
-        *d = DIGITS[((n >> (60 - 4 * i)) & 0xf) as usize];
+    for (pair, byte) in out.chunks_exact_mut(2).zip(n.to_be_bytes()) {
+        pair.copy_from_slice(&PAIRS[usize::from(byte)]);
     }
     out
 }
@@ -142,172 +157,269 @@ fn bypasses_limit(route: &str) -> bool {
     matches!(route, "/healthz" | "/readyz" | "/metrics" | "/openapi.json")
 }
 
-/// The layer: [`Router::layer`](axum::Router::layer) it once, after the
-/// routes and fallbacks.
-#[derive(Debug, Clone)]
-pub struct Pipeline {
+/// A route of the router as the pipeline counts it.
+#[derive(Debug, Clone, Copy)]
+struct RouteInfo {
+    /// Its index in the metrics' route table.
+    index: usize,
+    /// Whether the concurrency limit applies to it.
+    limited: bool,
+}
+
+/// What every request's pipeline reads: the state, and the router's route
+/// templates in a matcher of their own (the one the router uses, `matchit`,
+/// with the same templates), so that a request's route is known without the
+/// router storing it in the request's extensions for every request.
+#[derive(Debug)]
+struct Shared {
     state: AppState,
+    routes: matchit::Router<RouteInfo>,
     unmatched: usize,
 }
 
-impl Pipeline {
-    /// The pipeline of `state`'s settings and counters.
-    pub fn new(state: &AppState) -> Pipeline {
-        let unmatched = state.metrics().routes().index(UNMATCHED);
-        Pipeline {
-            state: state.clone(),
-            unmatched,
+/// The service: the pipeline around the whole router (see the module's
+/// documentation). Cheap to clone: two reference counts.
+#[derive(Clone)]
+pub struct App {
+    router: Router,
+    shared: Arc<Shared>,
+}
+
+impl std::fmt::Debug for App {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("App").finish_non_exhaustive()
+    }
+}
+
+impl App {
+    /// `router` (whose routes are `templates`) in the pipeline of `state`'s
+    /// settings and counters.
+    pub fn new(router: Router, state: AppState, templates: &[&str]) -> App {
+        let table = state.metrics().routes();
+        let unmatched = table.index(UNMATCHED);
+        let mut routes = matchit::Router::new();
+        for &template in templates {
+            let info = RouteInfo {
+                index: table.index(template),
+                limited: !bypasses_limit(template),
+            };
+            // The router took the same templates, so none conflicts; one that
+            // did would be counted as unmatched, never refused.
+            let _ = routes.insert(template, info);
+        }
+        App {
+            router,
+            shared: Arc::new(Shared {
+                state,
+                routes,
+                unmatched,
+            }),
         }
     }
 }
 
-impl<S> Layer<S> for Pipeline {
-    type Service = PipelineService<S>;
-
-    fn layer(&self, inner: S) -> Self::Service {
-        PipelineService {
-            inner,
-            state: self.state.clone(),
-            unmatched: self.unmatched,
-        }
-    }
-}
-
-/// [`Pipeline`] around one route.
-#[derive(Debug, Clone)]
-pub struct PipelineService<S> {
-    inner: S,
-    state: AppState,
-    unmatched: usize,
-}
-
-impl<S> Service<Request> for PipelineService<S>
-where
-    S: Service<Request, Response = Response, Error = Infallible> + Send + 'static,
-    S::Future: Send + 'static,
-{
+impl Service<Request> for App {
     type Response = Response;
     type Error = Infallible;
-    type Future = Pin<Box<dyn Future<Output = Result<Response, Infallible>> + Send>>;
+    type Future = Answer;
 
     fn poll_ready(&mut self, cx: &mut Context<'_>) -> Poll<Result<(), Infallible>> {
-        self.inner.poll_ready(cx)
+        <Router as Service<Request>>::poll_ready(&mut self.router, cx)
     }
 
-    fn call(&mut self, req: Request) -> Self::Future {
+    fn call(&mut self, req: Request) -> Answer {
         let start = Instant::now();
-        let (route, limited) = match req.extensions().get::<MatchedPath>() {
-            Some(p) => (
-                self.state.metrics().routes().index(p.as_str()),
-                !bypasses_limit(p.as_str()),
-            ),
-            None => (self.unmatched, false),
+        let shared = &self.shared;
+        let (route, limited) = match shared.routes.at(req.uri().path()) {
+            Ok(m) => (m.value.index, m.value.limited),
+            Err(_) => (shared.unmatched, false),
         };
+        let config = shared.state.config();
         let id = req.headers().get(&X_REQUEST_ID).cloned();
         let method = req.method().clone();
-        let state = self.state.clone();
-        let limit = state.config().body_limit_for(req.uri().path());
-        let cors = allowed_origin(
-            &state.config().cors_origins,
-            req.headers().get(axum::http::header::ORIGIN),
-        );
-        let is_preflight = cors.is_some()
-            && method == Method::OPTIONS
-            && req
-                .headers()
-                .contains_key(axum::http::header::ACCESS_CONTROL_REQUEST_METHOD);
-        let inner = if is_preflight {
-            None
-        } else if declares_more_than(&req, limit) {
-            tokio::spawn(discard(req.into_body()));
+        let cors = if config.cors_origins.is_empty() {
             None
         } else {
-            Some(self.inner.call(req))
+            allowed_origin(
+                &config.cors_origins,
+                req.headers().get(axum::http::header::ORIGIN),
+            )
         };
-        Box::pin(async move {
-            let permit = limited.then(|| state.permits().try_acquire());
-            let mut resp = match (inner, &permit) {
-                (None, _) if is_preflight => match cors.clone() {
-                    Some(allow) => preflight(allow),
-                    None => ApiError::MethodNotAllowed("OPTIONS".into()).into_response(),
-                },
-                (None, _) => ApiError::PayloadTooLarge(limit).into_response(),
-                (_, Some(None)) => ApiError::Overloaded.into_response(),
-                (Some(inner), _) => {
-                    let deadline =
-                        tokio::time::Instant::from_std(start) + state.config().request_timeout;
-                    match within(deadline, inner).await {
-                        Some(Ok(resp)) => resp,
-                        Some(Err(never)) => match never {},
-                        None => ApiError::Timeout.into_response(),
-                    }
-                }
-            };
-            drop(permit);
-            let id = match id {
-                Some(id) => id,
-                None => new_request_id(),
-            };
-            // One lookup: a handler's own id, if it set one, stays.
-            resp.headers_mut()
-                .entry(&X_REQUEST_ID)
-                .or_insert_with(|| id.clone());
-            if let Some(allow) = cors {
-                let h = resp.headers_mut();
-                h.insert(axum::http::header::ACCESS_CONTROL_ALLOW_ORIGIN, allow);
-                h.insert(
-                    axum::http::header::ACCESS_CONTROL_EXPOSE_HEADERS,
-                    HeaderValue::from_static("x-request-id, retry-after"),
-                );
-                h.append(axum::http::header::VARY, HeaderValue::from_static("origin"));
+        let mut ctx = Ctx {
+            shared: Arc::clone(shared),
+            start,
+            route,
+            method,
+            id,
+            cors,
+            permit: false,
+        };
+        let limit = config.body_limit_for(req.uri().path());
+        let stage = if ctx.cors.is_some()
+            && ctx.method == Method::OPTIONS
+            && req
+                .headers()
+                .contains_key(axum::http::header::ACCESS_CONTROL_REQUEST_METHOD)
+        {
+            Stage::Now(ctx.cors.clone().map(preflight))
+        } else if declares_more_than(&req, limit) {
+            tokio::spawn(discard(req.into_body()));
+            Stage::Now(Some(ApiError::PayloadTooLarge(limit).into_response()))
+        } else if limited && !shared.state.permits().take() {
+            Stage::Now(Some(ApiError::Overloaded.into_response()))
+        } else {
+            ctx.permit = limited;
+            Stage::Running {
+                work: self.router.call(req),
+                timer: None,
             }
-            finish(&state, &resp, start, route, &method, &id);
-            Ok(resp)
-        })
+        };
+        Answer {
+            stage,
+            ctx: Some(ctx),
+        }
     }
 }
 
-/// `work`'s output, or `None` once `deadline` has passed (the future is
-/// then dropped, which stops its work). Polled once before any timer is
-/// made: most requests are answered on their first poll, and they need no
-/// entry in the runtime's timer wheel (an insertion and a removal under its
-/// lock, and a clock read, on every request). The deadline is the same
-/// either way: it was fixed when the request arrived.
-async fn within<F: Future>(deadline: tokio::time::Instant, work: F) -> Option<F::Output> {
-    let mut work = std::pin::pin!(work);
-    let first = std::future::poll_fn(|cx| Poll::Ready(work.as_mut().poll(cx))).await;
-    match first {
-        Poll::Ready(out) => Some(out),
-        Poll::Pending => tokio::time::timeout_at(deadline, work).await.ok(),
-    }
+/// The response future of [`App`]: the router's future, its timeout, and on
+/// the way out [`Ctx::finish`]. A plain struct, not a boxed `async` block:
+/// no allocation per request.
+pub struct Answer {
+    stage: Stage,
+    /// `None` once answered.
+    ctx: Option<Ctx>,
 }
 
-/// Counts the response and logs its line.
-fn finish(
-    state: &AppState,
-    resp: &Response,
+enum Stage {
+    /// Answered without the router (a preflight, a refused body or load).
+    Now(Option<Response>),
+    /// The router's future, and the timer of its deadline once it has had
+    /// to wait.
+    Running {
+        work: RouteFuture<Infallible>,
+        timer: Option<Pin<Box<tokio::time::Sleep>>>,
+    },
+}
+
+/// One request as the pipeline keeps it while it is answered.
+struct Ctx {
+    shared: Arc<Shared>,
     start: Instant,
     route: usize,
-    method: &Method,
-    id: &HeaderValue,
-) {
-    let elapsed = start.elapsed();
-    let status = resp.status().as_u16();
-    let error = resp.extensions().get::<ErrorKind>().map(|e| e.0);
-    let metrics = state.metrics();
-    metrics.record(
-        route,
-        status,
-        u64::try_from(elapsed.as_nanos()).unwrap_or(u64::MAX),
-        error,
-    );
-    request_log::answered(
-        id.to_str().unwrap_or(""),
-        method.as_str(),
-        metrics.routes().name(route),
-        status,
-        elapsed,
-    );
+    method: Method,
+    /// The client's request id, if it sent one.
+    id: Option<HeaderValue>,
+    cors: Option<HeaderValue>,
+    /// Whether this request holds one of the concurrency limit's permits.
+    permit: bool,
+}
+
+impl Drop for Ctx {
+    /// A request dropped unanswered (its client went away) returns its permit.
+    fn drop(&mut self) {
+        if self.permit {
+            self.shared.state.permits().give_back();
+        }
+    }
+}
+
+impl Future for Answer {
+    type Output = Result<Response, Infallible>;
+
+    fn poll(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Self::Output> {
+        let this = &mut *self;
+        let Some(ctx) = &this.ctx else {
+            // Polled again after its answer: nothing more to give.
+            return Poll::Pending;
+        };
+        let resp = match &mut this.stage {
+            Stage::Now(resp) => resp
+                .take()
+                .unwrap_or_else(|| ApiError::MethodNotAllowed("OPTIONS".into()).into_response()),
+            Stage::Running { work, timer } => match Pin::new(work).poll(cx) {
+                Poll::Ready(Ok(resp)) => resp,
+                Poll::Ready(Err(never)) => match never {},
+                // Most requests are answered on their first poll; only those
+                // that wait make an entry in the runtime's timer wheel (an
+                // insertion and a removal under its lock). The deadline is
+                // the same either way: it was fixed when the request arrived.
+                Poll::Pending => {
+                    let timer = timer.get_or_insert_with(|| {
+                        let deadline = tokio::time::Instant::from_std(ctx.start)
+                            + ctx.shared.state.config().request_timeout;
+                        Box::pin(tokio::time::sleep_until(deadline))
+                    });
+                    match timer.as_mut().poll(cx) {
+                        Poll::Pending => return Poll::Pending,
+                        Poll::Ready(()) => {
+                            // Dropping the handler's future stops its work.
+                            this.stage = Stage::Now(None);
+                            ApiError::Timeout.into_response()
+                        }
+                    }
+                }
+            },
+        };
+        match this.ctx.take() {
+            Some(ctx) => Poll::Ready(Ok(ctx.finish(resp))),
+            None => Poll::Pending,
+        }
+    }
+}
+
+impl Ctx {
+    /// The permit back, the id and CORS headers on `resp`, the counters and
+    /// the log line.
+    fn finish(mut self, mut resp: Response) -> Response {
+        if std::mem::take(&mut self.permit) {
+            self.shared.state.permits().give_back();
+        }
+        let mut digits = [0u8; 32];
+        let (id, fresh) = match self.id.take() {
+            Some(id) => (id, false),
+            None => (fresh_id(&mut digits), true),
+        };
+        // One lookup: a handler's own id, if it set one, stays.
+        let h = resp.headers_mut();
+        let logged_id = match h.entry(&X_REQUEST_ID) {
+            axum::http::header::Entry::Occupied(e) => Some(e.get().clone()),
+            axum::http::header::Entry::Vacant(e) => {
+                e.insert(id.clone());
+                (!fresh).then_some(id)
+            }
+        };
+        if let Some(allow) = self.cors.take() {
+            h.insert(axum::http::header::ACCESS_CONTROL_ALLOW_ORIGIN, allow);
+            h.insert(
+                axum::http::header::ACCESS_CONTROL_EXPOSE_HEADERS,
+                HeaderValue::from_static("x-request-id, retry-after"),
+            );
+            h.append(axum::http::header::VARY, HeaderValue::from_static("origin"));
+        }
+        let elapsed = self.start.elapsed();
+        let status = resp.status().as_u16();
+        let error = resp.extensions().get::<ErrorKind>().map(|e| e.0);
+        let metrics = self.shared.state.metrics();
+        metrics.record(
+            self.route,
+            status,
+            u64::try_from(elapsed.as_nanos()).unwrap_or(u64::MAX),
+            error,
+        );
+        // A fresh id is hex digits, read as text without a check per byte.
+        let logged = match &logged_id {
+            Some(id) => id.to_str().unwrap_or(""),
+            None => std::str::from_utf8(&digits).unwrap_or(""),
+        };
+        request_log::answered(
+            logged,
+            self.method.as_str(),
+            metrics.routes().name(self.route),
+            status,
+            elapsed,
+        );
+        resp
+    }
 }
 
 #[cfg(test)]
@@ -317,8 +429,10 @@ mod tests {
     /// Ids are 32 hex digits, one process prefix, a counter after it.
     #[test]
     fn request_ids_share_a_prefix_and_differ() {
-        let a = new_request_id();
-        let b = new_request_id();
+        let a = fresh_id(&mut [0; 32]);
+        let mut digits = [0; 32];
+        let b = fresh_id(&mut digits);
+        assert_eq!(b.as_bytes(), digits);
         let (a, b) = (a.to_str().unwrap_or(""), b.to_str().unwrap_or(""));
         assert_eq!(a.len(), 32);
         assert!(a.bytes().all(|c| c.is_ascii_hexdigit()));

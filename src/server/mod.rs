@@ -68,6 +68,7 @@ pub use batch::MAX_BATCH_ITEMS;
 pub use config::{Config, LearnConfig, LogFormat, ServeArgs};
 pub use decision::DecideRequest;
 pub use error::ApiError;
+pub use layers::App;
 pub use registry::{load_set, LibrarySet, REFERENCE_ID};
 pub use request_log::REQUEST_LOG_TARGET;
 pub use startup::serve_command;

@@ -1,5 +1,7 @@
 //! The concurrency limit: requests in flight on the limited routes, against
-//! their most, kept in one atomic (a permit is returned when dropped).
+//! their most, kept in one atomic. A permit is a count, not a guard: the
+//! pipeline's per-request state returns it when the request is answered or
+//! dropped (see `layers`).
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -19,29 +21,25 @@ impl Permits {
         }
     }
 
-    /// A permit, or `None` when `max` are out.
-    pub fn try_acquire(&self) -> Option<Permit<'_>> {
+    /// Takes a permit (the caller returns it with [`Permits::give_back`]);
+    /// `false` when `max` are out.
+    pub fn take(&self) -> bool {
         let before = self.in_flight.fetch_add(1, Ordering::Acquire);
         if before >= self.max {
             self.in_flight.fetch_sub(1, Ordering::Release);
-            return None;
+            return false;
         }
-        Some(Permit(self))
+        true
+    }
+
+    /// Returns a permit of [`Permits::take`].
+    pub fn give_back(&self) {
+        self.in_flight.fetch_sub(1, Ordering::Release);
     }
 
     /// Permits out now.
     pub fn in_flight(&self) -> usize {
         self.in_flight.load(Ordering::Relaxed)
-    }
-}
-
-/// One request in flight; returned on drop.
-#[derive(Debug)]
-pub struct Permit<'a>(&'a Permits);
-
-impl Drop for Permit<'_> {
-    fn drop(&mut self) {
-        self.0.in_flight.fetch_sub(1, Ordering::Release);
     }
 }
 
@@ -53,14 +51,13 @@ mod tests {
     #[test]
     fn permits_refuse_past_the_most() {
         let p = Permits::new(2);
-        let one = p.try_acquire();
-        let two = p.try_acquire();
-        assert!(one.is_some() && two.is_some());
-        assert!(p.try_acquire().is_none());
-        drop(one);
+        assert!(p.take() && p.take());
+        assert!(!p.take());
+        p.give_back();
         assert_eq!(p.in_flight(), 1);
-        assert!(p.try_acquire().is_some());
-        drop(two);
+        assert!(p.take());
+        p.give_back();
+        p.give_back();
         assert_eq!(p.in_flight(), 0);
     }
 }

@@ -387,7 +387,7 @@ fn valid_requests() -> Vec<(&'static str, Value)> {
 /// Answers `(status, content type, body)` for one POST on the router.
 fn post(
     rt: &tokio::runtime::Runtime,
-    router: &axum::Router,
+    router: &fechner::server::App,
     path: &str,
     body: Vec<u8>,
 ) -> (u16, String, Vec<u8>) {
