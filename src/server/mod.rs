@@ -30,7 +30,8 @@
 //!   latency by route and status, lock-free. `layers`: the one pipeline
 //!   around every handler (request ids, body limits, concurrency, timeout,
 //!   counters, the log line); `request_log`: the buffered per-request line;
-//!   `permits`: the concurrency limit.
+//!   `permits`: the concurrency limit; `shard`: per-thread shards of the
+//!   counters and log buffers.
 //! - `app`: the router of every route and its layers, and [`run`].
 //! - `bearer`: bearer tokens, compared in constant time.
 //! - `error`: the one error type, [`ApiError`]. `extract`: extractors that
@@ -60,6 +61,7 @@ mod request_log;
 mod route_stats;
 mod routes;
 mod shape;
+mod shard;
 mod startup;
 mod state;
 

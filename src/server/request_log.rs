@@ -3,39 +3,51 @@
 //!
 //! Every line goes to stderr through one [`Sink`]. The per-request lines
 //! (target [`REQUEST_LOG_TARGET`]) are written by hand, in the layout the
-//! subscriber gives its own lines (text or JSON, the same fields), into a
-//! buffer that a thread of the sink writes out every
-//! [`FLUSH_INTERVAL`] or when it holds [`FLUSH_BYTES`]: a request never
-//! waits for the log's writer. Every other line is written at once, after
-//! what the buffer holds, so that lines stay in order.
+//! subscriber gives its own lines (text or JSON, the same fields), into one
+//! of [`SHARDS`] buffers, picked by the writing thread (so that two worker
+//! threads do not share a lock or a cache line for every line); a thread of
+//! the sink writes every buffer out every [`FLUSH_INTERVAL`], or at once when
+//! one holds [`FLUSH_BYTES`]: a request never waits for the log's writer.
+//! Every other line is written at once, after what the buffers hold. Within
+//! one flush the lines of one buffer keep their order; lines of different
+//! worker threads may leave out of timestamp order by up to the flush
+//! interval (their timestamps tell the order).
 //!
-//! When the writer cannot keep up (a slow pipe or disk), the buffer stops at
-//! [`BUFFER_BYTES`] and the request lines past it are dropped, counted in
-//! `fechner_log_lines_dropped_total` (see [`dropped`]) and reported by a
-//! warning line once the writer takes lines again; lines that fail to be
-//! written (stderr closed) are counted the same way. Nothing is lost
-//! without a count. The buffer is written out on shutdown ([`flush`]).
+//! When the writer cannot keep up (a slow pipe or disk), a buffer stops at
+//! its limit ([`BUFFER_BYTES`] in all) and the request lines past it are
+//! dropped, counted in `fechner_log_lines_dropped_total` (see [`dropped`])
+//! and reported by a warning line once the writer takes lines again; lines
+//! that fail to be written (stderr closed) are counted the same way.
+//! Nothing is lost without a count. The buffers are written out on shutdown
+//! ([`flush`]).
 //!
 //! Whether request lines are logged follows `RUST_LOG` as for any event
-//! (`fechner::request=warn` drops them).
+//! (`fechner::request=warn` drops them); with the sink installed it is asked
+//! once, at the first request, since the filter does not change while the
+//! process runs.
 //!
 
 /// Target of the per-request log line: `RUST_LOG=info,fechner::request=warn`
 /// keeps the other logs and drops these.
 pub const REQUEST_LOG_TARGET: &str = "fechner::request";
 use std::io::Write;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 /// Longest a request line waits in the buffer.
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(50);
 
-/// Bytes in the buffer at which the writer thread is woken at once.
+/// Bytes in one buffer at which the writer thread is woken at once.
 pub const FLUSH_BYTES: usize = 32 << 10;
 
-/// Most bytes the buffer holds; request lines past it are dropped and counted.
+/// Most bytes the buffers hold in all; request lines past a buffer's share
+/// are dropped and counted.
 pub const BUFFER_BYTES: usize = 4 << 20;
+
+/// Buffers of request lines: a writing thread keeps to one (see
+/// [`super::shard::slot`]).
+pub const SHARDS: usize = super::shard::SHARDS;
 
 /// How lines are laid out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -62,13 +74,23 @@ struct Pending {
     unreported: u64,
 }
 
+/// One buffer, on cache lines of its own.
+#[derive(Debug, Default)]
+#[repr(align(128))]
+struct Shard(Mutex<Pending>);
+
 struct Shared {
-    pending: Mutex<Pending>,
+    shards: [Shard; SHARDS],
+    /// Set by a buffer that crossed [`FLUSH_BYTES`], under `wake`'s lock.
+    full: Mutex<bool>,
     wake: Condvar,
     /// The writer; held while writing, so that lines leave in order.
     out: Mutex<Box<dyn Write + Send>>,
     layout: Layout,
+    /// Most bytes of one buffer.
     limit: usize,
+    /// Whether `RUST_LOG` lets request lines through: 0 not yet asked, 1 yes, 2 no.
+    enabled: AtomicU8,
 }
 
 /// The buffered log writer (cheap to clone).
@@ -88,15 +110,18 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 impl Sink {
-    /// A sink writing to `out`, holding at most `limit` bytes of request lines,
-    /// with its writer thread started.
+    /// A sink writing to `out`, holding at most `limit` bytes of request
+    /// lines in all ([`SHARDS`] buffers of `limit / SHARDS`), with its writer
+    /// thread started.
     pub fn new(out: Box<dyn Write + Send>, layout: Layout, limit: usize) -> Sink {
         let sink = Sink(Arc::new(Shared {
-            pending: Mutex::new(Pending::default()),
+            shards: Default::default(),
+            full: Mutex::new(false),
             wake: Condvar::new(),
             out: Mutex::new(out),
             layout,
-            limit,
+            limit: limit / SHARDS,
+            enabled: AtomicU8::new(0),
         }));
         let writer = sink.clone();
         let started = std::thread::Builder::new()
@@ -106,24 +131,59 @@ impl Sink {
                 writer.flush();
             });
         // Without its thread, request lines wait for the next other line or
-        // for shutdown; the buffer's limit still holds.
+        // for shutdown; the buffers' limit still holds.
         drop(started);
         sink
     }
 
     fn wait_for_lines(&self) {
-        let pending = lock(&self.0.pending);
+        let full = lock(&self.0.full);
         let _unused = self
             .0
             .wake
-            .wait_timeout_while(pending, FLUSH_INTERVAL, |p| p.buf.len() < FLUSH_BYTES)
-            .map(|(guard, _)| drop(guard));
+            .wait_timeout_while(full, FLUSH_INTERVAL, |full| !*full)
+            .map(|(mut full, _)| *full = false);
     }
 
-    /// Appends one request line (ending in a newline); drops and counts it
-    /// when the buffer is full.
+    /// Whether request lines are logged (asked of `tracing` once).
+    fn enabled(&self) -> bool {
+        match self.0.enabled.load(Ordering::Relaxed) {
+            1 => true,
+            2 => false,
+            _ => {
+                let on = tracing::enabled!(target: REQUEST_LOG_TARGET, tracing::Level::INFO);
+                self.0
+                    .enabled
+                    .store(if on { 1 } else { 2 }, Ordering::Relaxed);
+                on
+            }
+        }
+    }
+
+    /// Appends one request line, which `write` lays out (ending in a
+    /// newline, at most `bound` bytes), to the writing thread's buffer, in
+    /// place; drops and counts it when that buffer is full.
+    fn push_with(&self, bound: usize, write: impl FnOnce(&mut Vec<u8>)) {
+        let shard = &self.0.shards[super::shard::slot()];
+        let mut p = lock(&shard.0);
+        let before = p.buf.len();
+        if before + bound > self.0.limit {
+            // Room is not sure: lay the line out apart, then see.
+            let mut line = Vec::with_capacity(bound);
+            write(&mut line);
+            drop(p);
+            return self.push(&line);
+        }
+        write(&mut p.buf);
+        p.lines += 1;
+        self.crossed(before, p.buf.len());
+    }
+
+    /// Appends one request line (ending in a newline) to the writing
+    /// thread's buffer; drops and counts it when that buffer is full.
     pub fn push(&self, line: &[u8]) {
-        let mut p = lock(&self.0.pending);
+        let shard = &self.0.shards[super::shard::slot()];
+        let mut p = lock(&shard.0);
         if p.buf.len() + line.len() > self.0.limit {
             p.unreported += 1;
             DROPPED.fetch_add(1, Ordering::Relaxed);
@@ -132,26 +192,41 @@ impl Sink {
         let before = p.buf.len();
         p.buf.extend_from_slice(line);
         p.lines += 1;
-        // Woken once, when the buffer crosses the mark: a wake-up is a
-        // system call, not to be paid on every line while the writer runs.
-        if before < FLUSH_BYTES && p.buf.len() >= FLUSH_BYTES {
+        self.crossed(before, p.buf.len());
+    }
+
+    /// Wakes the writer once, when a buffer crosses the mark: a wake-up is
+    /// a system call, not to be paid on every line while the writer runs.
+    fn crossed(&self, before: usize, after: usize) {
+        if before < FLUSH_BYTES && after >= FLUSH_BYTES {
+            *lock(&self.0.full) = true;
             self.0.wake.notify_one();
         }
     }
 
-    /// Writes what the buffer holds, then `then` (another line, may be empty).
+    /// Writes what the buffers hold, then `then` (another line, may be empty).
     fn write_out(&self, then: &[u8]) -> std::io::Result<()> {
         let mut out = lock(&self.0.out);
-        let (buf, lines, unreported) = {
-            let mut p = lock(&self.0.pending);
-            (
-                std::mem::take(&mut p.buf),
-                std::mem::take(&mut p.lines),
-                std::mem::take(&mut p.unreported),
-            )
-        };
-        if !buf.is_empty() && out.write_all(&buf).is_err() {
-            DROPPED.fetch_add(lines, Ordering::Relaxed);
+        let mut unreported = 0;
+        for shard in &self.0.shards {
+            let (buf, lines) = {
+                let mut p = lock(&shard.0);
+                unreported += std::mem::take(&mut p.unreported);
+                if p.buf.is_empty() {
+                    continue;
+                }
+                (std::mem::take(&mut p.buf), std::mem::take(&mut p.lines))
+            };
+            if out.write_all(&buf).is_err() {
+                DROPPED.fetch_add(lines, Ordering::Relaxed);
+            }
+            // Keep the buffer's allocation for the next lines.
+            let mut p = lock(&shard.0);
+            if p.buf.is_empty() {
+                let mut buf = buf;
+                buf.clear();
+                p.buf = buf;
+            }
         }
         if unreported > 0 {
             let notice = format!(
@@ -159,7 +234,7 @@ impl Sink {
                  (fechner_log_lines_dropped_total counts them all)"
             );
             let mut line = Vec::new();
-            self.line(&mut line, "WARN", "fechner::log", &notice, |_| {});
+            self.line(&mut line, "WARN", "fechner::log", &notice);
             let _ = out.write_all(&line);
         }
         let written = if then.is_empty() {
@@ -171,14 +246,6 @@ impl Sink {
             DROPPED.fetch_add(1, Ordering::Relaxed);
         }
         let _ = out.flush();
-        drop(out);
-        // Keep the buffer's allocation for the next lines.
-        let mut p = lock(&self.0.pending);
-        if p.buf.is_empty() {
-            let mut buf = buf;
-            buf.clear();
-            p.buf = buf;
-        }
         written
     }
 
@@ -187,18 +254,9 @@ impl Sink {
         let _ = self.write_out(&[]);
     }
 
-    /// One line into `out`: `message` and the fields `fields` writes with a [`Fields`].
-    fn line(
-        &self,
-        out: &mut Vec<u8>,
-        level: &str,
-        target: &str,
-        message: &str,
-        fields: impl FnOnce(&mut Fields<'_>),
-    ) {
-        let now = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .unwrap_or_default();
+    /// One line into `out`: `message`, without fields (the sink's own notices).
+    fn line(&self, out: &mut Vec<u8>, level: &str, target: &str, message: &str) {
+        let now = since_epoch();
         match self.0.layout {
             Layout::Text => {
                 write_timestamp(out, now);
@@ -210,10 +268,6 @@ impl Sink {
                 out.extend_from_slice(target.as_bytes());
                 out.extend_from_slice(b": ");
                 out.extend_from_slice(message.as_bytes());
-                fields(&mut Fields {
-                    out,
-                    layout: Layout::Text,
-                });
             }
             Layout::Json => {
                 out.extend_from_slice(b"{\"timestamp\":\"");
@@ -222,10 +276,6 @@ impl Sink {
                 out.extend_from_slice(level.as_bytes());
                 out.extend_from_slice(b"\",\"fields\":{\"message\":");
                 json_string(out, message);
-                fields(&mut Fields {
-                    out,
-                    layout: Layout::Json,
-                });
                 out.extend_from_slice(b"},\"target\":");
                 json_string(out, target);
                 out.push(b'}');
@@ -233,75 +283,128 @@ impl Sink {
         }
         out.push(b'\n');
     }
-}
 
-/// Writes the fields of a line in its layout.
-pub struct Fields<'a> {
-    out: &'a mut Vec<u8>,
-    layout: Layout,
-}
-
-impl Fields<'_> {
-    fn key(&mut self, key: &str) {
-        match self.layout {
+    /// The line of one answered request into `out`, in the layout of
+    /// [`Sink::line`] with the fields `request_id`, `method`, `route`,
+    /// `status` and `latency_ms` (text: strings quoted as `{:?}` quotes them;
+    /// JSON: under `"fields"`). Written piece by piece, the fixed pieces as
+    /// literals: the line costs a few hundred instructions.
+    fn request_line(&self, out: &mut Vec<u8>, r: &RequestLine<'_>) {
+        let now = since_epoch();
+        match self.0.layout {
             Layout::Text => {
-                self.out.push(b' ');
-                self.out.extend_from_slice(key.as_bytes());
-                self.out.push(b'=');
+                write_timestamp(out, now);
+                out.extend_from_slice(b"  INFO fechner::request: answered request_id=");
+                text_string(out, r.request_id);
+                out.extend_from_slice(b" method=");
+                out.extend_from_slice(r.method.as_bytes());
+                out.extend_from_slice(b" route=");
+                text_string(out, r.route);
+                out.extend_from_slice(b" status=");
+                push_status(out, r.status);
+                out.extend_from_slice(b" latency_ms=");
+                push_millis(out, r.latency);
             }
             Layout::Json => {
-                self.out.extend_from_slice(b",\"");
-                self.out.extend_from_slice(key.as_bytes());
-                self.out.extend_from_slice(b"\":");
+                out.extend_from_slice(b"{\"timestamp\":\"");
+                write_timestamp(out, now);
+                out.extend_from_slice(
+                    b"\",\"level\":\"INFO\",\"fields\":{\"message\":\"answered\",\"request_id\":",
+                );
+                json_string(out, r.request_id);
+                out.extend_from_slice(b",\"method\":");
+                json_string(out, r.method);
+                out.extend_from_slice(b",\"route\":");
+                json_string(out, r.route);
+                out.extend_from_slice(b",\"status\":");
+                push_status(out, r.status);
+                out.extend_from_slice(b",\"latency_ms\":");
+                push_millis(out, r.latency);
+                out.extend_from_slice(b"},\"target\":\"fechner::request\"}");
             }
         }
+        out.push(b'\n');
     }
+}
 
-    /// A string field, quoted (text: as `{:?}` quotes it; JSON: a JSON string).
-    pub fn str(&mut self, key: &str, value: &str) {
-        self.key(key);
-        match self.layout {
-            // Printable ASCII with nothing to escape (ids, routes) as it is.
-            // (A fold rather than `all`: no early exit, so it vectorizes.)
-            Layout::Text
-                if value.bytes().fold(true, |plain, b| {
-                    plain & matches!(b, b' '..=b'~') & (b != b'"') & (b != b'\\')
-                }) =>
-            {
-                self.out.push(b'"');
-                self.out.extend_from_slice(value.as_bytes());
-                self.out.push(b'"');
-            }
-            Layout::Text => {
-                let _ = write!(self.out, "{value:?}");
-            }
-            Layout::Json => json_string(self.out, value),
-        }
-    }
+/// The fields of one request's line.
+#[derive(Debug, Clone, Copy)]
+struct RequestLine<'a> {
+    request_id: &'a str,
+    method: &'a str,
+    route: &'a str,
+    status: u16,
+    latency: Duration,
+}
 
-    /// A field written bare: a word of the text layout, a JSON string.
-    pub fn word(&mut self, key: &str, value: &str) {
-        self.key(key);
-        match self.layout {
-            Layout::Text => self.out.extend_from_slice(value.as_bytes()),
-            Layout::Json => json_string(self.out, value),
-        }
+impl RequestLine<'_> {
+    /// More bytes than the line can take in either layout: a character is
+    /// escaped into at most 10 (`\u{10ffff}`), and the rest is under 200.
+    fn bound(&self) -> usize {
+        200 + 10 * (self.request_id.len() + self.method.len() + self.route.len())
     }
+}
 
-    /// An integer field.
-    pub fn uint(&mut self, key: &str, value: u64) {
-        self.key(key);
-        push_uint(self.out, value, 1);
-    }
+fn since_epoch() -> Duration {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
+}
 
-    /// A duration in milliseconds, to the nanosecond.
-    pub fn millis(&mut self, key: &str, d: Duration) {
-        self.key(key);
-        let nanos = u64::try_from(d.as_nanos()).unwrap_or(u64::MAX);
-        push_uint(self.out, nanos / 1_000_000, 1);
-        self.out.push(b'.');
-        push_uint(self.out, nanos % 1_000_000, 6);
+/// Whether `s` is printable ASCII with nothing to escape (ids, routes):
+/// written as it is, in either layout. (A fold rather than `all`: no early
+/// exit, so it vectorizes.)
+fn plain(s: &str) -> bool {
+    s.bytes().fold(true, |plain, b| {
+        plain & matches!(b, b' '..=b'~') & (b != b'"') & (b != b'\\')
+    })
+}
+
+/// A string quoted as `{:?}` quotes it.
+fn text_string(out: &mut Vec<u8>, s: &str) {
+    if plain(s) {
+        out.push(b'"');
+        out.extend_from_slice(s.as_bytes());
+        out.push(b'"');
+    } else {
+        let _ = write!(out, "{s:?}");
     }
+}
+
+/// Two decimal digits of each number below 100.
+const PAIRS: [[u8; 2]; 100] = {
+    let mut t = [[0u8; 2]; 100];
+    let mut i = 0;
+    while i < 100 {
+        t[i] = [b'0' + (i / 10) as u8, b'0' + (i % 10) as u8];
+        i += 1;
+    }
+    t
+};
+
+/// `n` (below a million) in six digits.
+fn push_six(out: &mut Vec<u8>, n: u32) {
+    let n = n % 1_000_000;
+    let [a, b, c] = [n / 10_000, n / 100 % 100, n % 100].map(|d| PAIRS[d as usize]);
+    out.extend_from_slice(&[a[0], a[1], b[0], b[1], c[0], c[1]]);
+}
+
+/// A status code (three digits).
+fn push_status(out: &mut Vec<u8>, status: u16) {
+    if (100..1000).contains(&status) {
+        let [a, b] = PAIRS[usize::from(status % 100)];
+        out.extend_from_slice(&[b'0' + (status / 100) as u8, a, b]);
+    } else {
+        push_uint(out, u64::from(status), 1);
+    }
+}
+
+/// A duration in milliseconds, to the nanosecond.
+fn push_millis(out: &mut Vec<u8>, d: Duration) {
+    let nanos = u64::try_from(d.as_nanos()).unwrap_or(u64::MAX);
+    push_uint(out, nanos / 1_000_000, 1);
+    out.push(b'.');
+    push_six(out, (nanos % 1_000_000) as u32);
 }
 
 /// `n` in decimal, padded with zeros to `width` digits.
@@ -317,9 +420,16 @@ fn push_uint(out: &mut Vec<u8>, mut n: u64, width: usize) {
     out.extend_from_slice(&digits[start..]);
 }
 
+/// A JSON string (as serde_json writes it: what [`plain`] admits needs no escape).
 fn json_string(out: &mut Vec<u8>, s: &str) {
-    // Writing a string into a Vec cannot fail.
-    let _infallible = serde_json::to_writer(&mut *out, s);
+    if plain(s) {
+        out.push(b'"');
+        out.extend_from_slice(s.as_bytes());
+        out.push(b'"');
+    } else {
+        // Writing a string into a Vec cannot fail.
+        let _infallible = serde_json::to_writer(&mut *out, s);
+    }
 }
 
 /// `2026-01-31T12:34:56.123456Z`, as the subscriber writes its timestamps.
@@ -338,7 +448,7 @@ fn write_timestamp(out: &mut Vec<u8>, since_epoch: Duration) {
         SECOND.set((secs, prefix));
     }
     out.extend_from_slice(&prefix);
-    push_uint(out, u64::from(since_epoch.subsec_micros()), 6);
+    push_six(out, since_epoch.subsec_micros());
     out.push(b'Z');
 }
 
@@ -384,25 +494,18 @@ pub fn flush() {
 /// Logs the line of one answered request, if `RUST_LOG` lets request lines
 /// through: into the installed sink, else as an ordinary event.
 pub fn answered(request_id: &str, method: &str, route: &str, status: u16, latency: Duration) {
-    if !tracing::enabled!(target: REQUEST_LOG_TARGET, tracing::Level::INFO) {
-        return;
-    }
     match SINK.get() {
         Some(sink) => {
-            thread_local! {
-                static LINE: std::cell::RefCell<Vec<u8>> = std::cell::RefCell::new(Vec::with_capacity(256));
+            if sink.enabled() {
+                let line = RequestLine {
+                    request_id,
+                    method,
+                    route,
+                    status,
+                    latency,
+                };
+                sink.push_with(line.bound(), |out| sink.request_line(out, &line));
             }
-            LINE.with_borrow_mut(|line| {
-                line.clear();
-                sink.line(line, "INFO", REQUEST_LOG_TARGET, "answered", |f| {
-                    f.str("request_id", request_id);
-                    f.word("method", method);
-                    f.str("route", route);
-                    f.uint("status", u64::from(status));
-                    f.millis("latency_ms", latency);
-                });
-                sink.push(line);
-            });
         }
         None => tracing::info!(
             target: REQUEST_LOG_TARGET,
@@ -457,13 +560,15 @@ mod tests {
 
     fn request_line(sink: &Sink, id: &str) -> Vec<u8> {
         let mut line = Vec::new();
-        sink.line(&mut line, "INFO", REQUEST_LOG_TARGET, "answered", |f| {
-            f.str("request_id", id);
-            f.word("method", "GET");
-            f.str("route", "/healthz");
-            f.uint("status", 200);
-            f.millis("latency_ms", Duration::from_nanos(1_234_567));
-        });
+        let r = RequestLine {
+            request_id: id,
+            method: "GET",
+            route: "/healthz",
+            status: 200,
+            latency: Duration::from_nanos(1_234_567),
+        };
+        sink.request_line(&mut line, &r);
+        assert!(line.len() <= r.bound());
         line
     }
 
@@ -495,6 +600,32 @@ mod tests {
         );
         let line = String::from_utf8(request_line(&text, "a\"b\\")).unwrap_or_default();
         assert!(line.contains(r#" request_id="a\"b\\" "#), "{line}");
+    }
+
+    /// Strings written without serde_json are written as it writes them.
+    #[test]
+    fn json_strings_as_serde_writes_them() {
+        for s in [
+            "",
+            "x",
+            "/v1/libraries/{id}",
+            "a b~",
+            "\u{7f}",
+            "é",
+            "a\"b",
+            "\\",
+            "\n\t",
+        ] {
+            let mut out = Vec::new();
+            json_string(&mut out, s);
+            assert_eq!(out, serde_json::to_vec(s).unwrap_or_default(), "{s:?}");
+        }
+        let mut out = Vec::new();
+        for n in [0, 7, 123_456, 999_999] {
+            push_six(&mut out, n);
+        }
+        push_status(&mut out, 404);
+        assert_eq!(out, b"000000000007123456999999404");
     }
 
     /// Integers padded to a width, and not cut below it.
@@ -532,14 +663,14 @@ mod tests {
     #[test]
     fn full_buffer_drops_and_counts() {
         let out = Shared::default();
-        let sink = Sink::new(Box::new(out.clone()), Layout::Json, 600);
+        let sink = Sink::new(Box::new(out.clone()), Layout::Json, 600 * SHARDS);
         let before = dropped();
         // Hold the writer, as a stuck pipe would.
         let held = lock(&sink.0.out);
         for i in 0..10 {
             sink.push(&request_line(&sink, &i.to_string()));
         }
-        let kept = lock(&sink.0.pending).lines;
+        let kept: u64 = sink.0.shards.iter().map(|s| lock(&s.0).lines).sum();
         assert!(kept > 0 && kept < 10, "{kept}");
         assert!(dropped() - before >= 10 - kept);
         drop(held);
