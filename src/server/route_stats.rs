@@ -1,11 +1,12 @@
 //! Requests and latency by (route, status), in a table allocated once and
 //! counted with atomics: recording a request takes no lock and no allocation.
 //!
-//! A route is found by its template (`/v1/libraries/{id}/decide`) among the
-//! names registered so far, a short scan of `&str`s; a new route (the first
-//! request of each) is registered under a lock. Each route has a few status
-//! slots, claimed on first use; statuses past them share a locked list.
+//! A route is registered by its template (`/v1/libraries/{id}/decide`) once,
+//! under a lock, and counted by its index. Each route has a few status
+//! slots, claimed on first use; statuses past them share a locked list. The
+//! counts of the slots are sharded by writing thread, and summed when read.
 
+use super::shard::{self, SHARDS};
 use std::sync::atomic::{AtomicU16, AtomicU64, Ordering};
 use std::sync::{Mutex, OnceLock};
 
@@ -66,58 +67,59 @@ fn bucket(nanos: u64) -> usize {
         .unwrap_or(BOUNDS_NANOS.len())
 }
 
+/// The counts of one (route, status) in one shard, on cache lines of its own.
 #[derive(Debug, Default)]
-struct StatusSlot {
-    /// 0 while free.
-    status: AtomicU16,
+#[repr(align(128))]
+struct Counts {
     buckets: [AtomicU64; LATENCY_BUCKETS.len() + 1],
     sum_nanos: AtomicU64,
 }
 
-impl StatusSlot {
+impl Counts {
     fn observe(&self, nanos: u64) {
         self.buckets[bucket(nanos)].fetch_add(1, Ordering::Relaxed);
         self.sum_nanos.fetch_add(nanos, Ordering::Relaxed);
     }
 
-    fn snapshot(&self) -> Histogram {
-        let mut h = Histogram {
-            sum_nanos: self.sum_nanos.load(Ordering::Relaxed),
-            ..Histogram::default()
-        };
+    fn add_to(&self, h: &mut Histogram) {
+        h.sum_nanos += self.sum_nanos.load(Ordering::Relaxed);
         for (n, b) in h.buckets.iter_mut().zip(&self.buckets) {
-            *n = b.load(Ordering::Relaxed);
+            *n += b.load(Ordering::Relaxed);
         }
-        h
     }
 }
 
 #[derive(Debug, Default)]
 struct RouteSlot {
     name: OnceLock<Box<str>>,
-    statuses: [StatusSlot; STATUS_SLOTS],
+    /// The status each slot counts; 0 while free. Written once per slot,
+    /// then only read.
+    statuses: [AtomicU16; STATUS_SLOTS],
     /// Statuses past the slots.
     more: Mutex<Vec<(u16, Histogram)>>,
 }
 
 impl RouteSlot {
-    fn observe(&self, status: u16, nanos: u64) {
-        for slot in &self.statuses {
-            let s = slot.status.load(Ordering::Acquire);
+    /// The slot counting `status`, claimed if it has none; `None` when every
+    /// slot counts another status.
+    fn slot_of(&self, status: u16) -> Option<usize> {
+        for (i, slot) in self.statuses.iter().enumerate() {
+            let s = slot.load(Ordering::Acquire);
             if s == status {
-                return slot.observe(nanos);
+                return Some(i);
             }
             if s == 0 {
-                match slot
-                    .status
-                    .compare_exchange(0, status, Ordering::AcqRel, Ordering::Acquire)
-                {
-                    Ok(_) => return slot.observe(nanos),
-                    Err(s) if s == status => return slot.observe(nanos),
+                match slot.compare_exchange(0, status, Ordering::AcqRel, Ordering::Acquire) {
+                    Ok(_) => return Some(i),
+                    Err(s) if s == status => return Some(i),
                     Err(_) => {}
                 }
             }
         }
+        None
+    }
+
+    fn observe_more(&self, status: u16, nanos: u64) {
         if let Ok(mut more) = self.more.lock() {
             match more.iter_mut().find(|(s, _)| *s == status) {
                 Some((_, h)) => h.observe(nanos),
@@ -131,10 +133,15 @@ impl RouteSlot {
     }
 }
 
-/// Requests and latency by route and status.
+/// Requests and latency by route and status. The counts are kept in
+/// [`SHARDS`] copies, one per writing thread (see [`super::shard`]), summed
+/// when read: two worker threads answering the same route do not write the
+/// same cache line.
 #[derive(Debug)]
 pub struct RouteTable {
     routes: Box<[RouteSlot]>,
+    /// `counts[shard][route * STATUS_SLOTS + slot]`.
+    counts: Box<[Box<[Counts]>]>,
     register: Mutex<()>,
 }
 
@@ -142,6 +149,13 @@ impl Default for RouteTable {
     fn default() -> Self {
         RouteTable {
             routes: (0..MAX_ROUTES).map(|_| RouteSlot::default()).collect(),
+            counts: (0..SHARDS)
+                .map(|_| {
+                    (0..MAX_ROUTES * STATUS_SLOTS)
+                        .map(|_| Counts::default())
+                        .collect()
+                })
+                .collect(),
             register: Mutex::new(()),
         }
     }
@@ -185,20 +199,38 @@ impl RouteTable {
 
     /// Counts one request of route `index` answered with `status` after `nanos`.
     pub fn record(&self, index: usize, status: u16, nanos: u64) {
-        if let Some(r) = self.routes.get(index) {
-            r.observe(status, nanos);
+        let Some(r) = self.routes.get(index) else {
+            return;
+        };
+        match r.slot_of(status) {
+            Some(slot) => {
+                if let Some(c) = self
+                    .counts
+                    .get(shard::slot())
+                    .and_then(|c| c.get(index * STATUS_SLOTS + slot))
+                {
+                    c.observe(nanos);
+                }
+            }
+            None => r.observe_more(status, nanos),
         }
     }
 
     /// Every (route, status) counted so far, with its histogram, sorted.
     pub fn snapshot(&self) -> Vec<(String, u16, Histogram)> {
         let mut out = Vec::new();
-        for r in &self.routes {
+        for (index, r) in self.routes.iter().enumerate() {
             let Some(name) = r.name.get() else { break };
-            for slot in &r.statuses {
-                let status = slot.status.load(Ordering::Acquire);
+            for (slot, status) in r.statuses.iter().enumerate() {
+                let status = status.load(Ordering::Acquire);
                 if status != 0 {
-                    out.push((name.to_string(), status, slot.snapshot()));
+                    let mut h = Histogram::default();
+                    for shard in &self.counts {
+                        if let Some(c) = shard.get(index * STATUS_SLOTS + slot) {
+                            c.add_to(&mut h);
+                        }
+                    }
+                    out.push((name.to_string(), status, h));
                 }
             }
             if let Ok(more) = r.more.lock() {
@@ -244,5 +276,29 @@ mod tests {
             (200, 1),
             "0.1 ms is in the first bucket"
         );
+    }
+
+    /// Counts written from many threads (so from many shards) add up.
+    #[test]
+    fn shards_add_up() {
+        let t = std::sync::Arc::new(RouteTable::default());
+        let a = t.index("/a");
+        let threads: Vec<_> = (0..2 * SHARDS)
+            .map(|_| {
+                let t = std::sync::Arc::clone(&t);
+                std::thread::spawn(move || {
+                    for _ in 0..100 {
+                        t.record(a, 200, 1_000);
+                    }
+                })
+            })
+            .collect();
+        for th in threads {
+            assert!(th.join().is_ok());
+        }
+        let snap = t.snapshot();
+        assert_eq!(snap.len(), 1);
+        assert_eq!(snap[0].2.count(), 200 * SHARDS as u64);
+        assert_eq!(snap[0].2.sum_nanos, 200_000 * SHARDS as u64);
     }
 }
