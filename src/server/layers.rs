@@ -20,10 +20,10 @@
 
 use super::error::{ApiError, ErrorKind};
 use super::metrics::UNMATCHED;
-use super::request_log;
+use super::request_log::{self, RequestId};
 use super::state::AppState;
 use axum::extract::Request;
-use axum::http::{HeaderName, HeaderValue, Method};
+use axum::http::{HeaderMap, HeaderName, HeaderValue, Method};
 use axum::response::{IntoResponse, Response};
 use axum::routing::future::RouteFuture;
 use axum::Router;
@@ -85,13 +85,54 @@ const LINGER_BYTES: usize = 64 << 20;
 /// Longest a refused body is read for.
 const LINGER_TIME: std::time::Duration = std::time::Duration::from_secs(5);
 
-/// Whether `req` declares a `Content-Length` above `limit`.
-fn declares_more_than(req: &Request, limit: usize) -> bool {
-    req.headers()
-        .get(axum::http::header::CONTENT_LENGTH)
+/// Whether a `Content-Length` of `length` declares more than `limit`.
+fn declares_more_than(length: Option<&HeaderValue>, limit: usize) -> bool {
+    length
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.trim().parse::<u64>().ok())
         .is_some_and(|n| n > limit as u64)
+}
+
+/// The request headers the pipeline reads (each the first value of its name).
+#[derive(Debug, Default)]
+struct Heads<'a> {
+    id: Option<&'a HeaderValue>,
+    length: Option<&'a HeaderValue>,
+    origin: Option<&'a HeaderValue>,
+    preflight: bool,
+}
+
+/// Most headers read in one pass over them; past it, each is looked up.
+const SCANNED_HEADERS: usize = 12;
+
+impl<'a> Heads<'a> {
+    /// Found in one pass over a request's few headers, in place of a hashed
+    /// lookup of each name (a hash of `x-request-id` costs more than the
+    /// pass over the handful of headers of most requests).
+    fn of(headers: &'a HeaderMap) -> Heads<'a> {
+        use axum::http::header::{ACCESS_CONTROL_REQUEST_METHOD, CONTENT_LENGTH, ORIGIN};
+        if headers.len() > SCANNED_HEADERS {
+            return Heads {
+                id: headers.get(&X_REQUEST_ID),
+                length: headers.get(CONTENT_LENGTH),
+                origin: headers.get(ORIGIN),
+                preflight: headers.contains_key(ACCESS_CONTROL_REQUEST_METHOD),
+            };
+        }
+        let mut h = Heads::default();
+        for (name, value) in headers {
+            if *name == CONTENT_LENGTH {
+                h.length.get_or_insert(value);
+            } else if *name == X_REQUEST_ID {
+                h.id.get_or_insert(value);
+            } else if *name == ORIGIN {
+                h.origin.get_or_insert(value);
+            } else if *name == ACCESS_CONTROL_REQUEST_METHOD {
+                h.preflight = true;
+            }
+        }
+        h
+    }
 }
 
 /// Reads and drops a refused body, up to [`LINGER_BYTES`] or [`LINGER_TIME`].
@@ -235,16 +276,18 @@ impl Service<Request> for App {
             Err(_) => (shared.unmatched, false),
         };
         let config = shared.state.config();
-        let id = req.headers().get(&X_REQUEST_ID).cloned();
+        let heads = Heads::of(req.headers());
+        let id = heads.id.cloned();
         let method = req.method().clone();
         let cors = if config.cors_origins.is_empty() {
             None
         } else {
-            allowed_origin(
-                &config.cors_origins,
-                req.headers().get(axum::http::header::ORIGIN),
-            )
+            allowed_origin(&config.cors_origins, heads.origin)
         };
+        let (preflight_asked, too_large) = (
+            heads.preflight,
+            declares_more_than(heads.length, config.body_limit_for(req.uri().path())),
+        );
         let mut ctx = Ctx {
             shared: Arc::clone(shared),
             start,
@@ -254,15 +297,10 @@ impl Service<Request> for App {
             cors,
             permit: false,
         };
-        let limit = config.body_limit_for(req.uri().path());
-        let stage = if ctx.cors.is_some()
-            && ctx.method == Method::OPTIONS
-            && req
-                .headers()
-                .contains_key(axum::http::header::ACCESS_CONTROL_REQUEST_METHOD)
-        {
+        let stage = if ctx.cors.is_some() && ctx.method == Method::OPTIONS && preflight_asked {
             Stage::Now(ctx.cors.clone().map(preflight))
-        } else if declares_more_than(&req, limit) {
+        } else if too_large {
+            let limit = config.body_limit_for(req.uri().path());
             tokio::spawn(discard(req.into_body()));
             Stage::Now(Some(ApiError::PayloadTooLarge(limit).into_response()))
         } else if limited && !shared.state.permits().take() {
@@ -374,20 +412,9 @@ impl Ctx {
         if std::mem::take(&mut self.permit) {
             self.shared.state.permits().give_back();
         }
-        let mut digits = [0u8; 32];
-        let (id, fresh) = match self.id.take() {
-            Some(id) => (id, false),
-            None => (fresh_id(&mut digits), true),
-        };
-        // One lookup: a handler's own id, if it set one, stays.
+        let status = resp.status().as_u16();
+        let error = resp.extensions().get::<ErrorKind>().map(|e| e.0);
         let h = resp.headers_mut();
-        let logged_id = match h.entry(&X_REQUEST_ID) {
-            axum::http::header::Entry::Occupied(e) => Some(e.get().clone()),
-            axum::http::header::Entry::Vacant(e) => {
-                e.insert(id.clone());
-                (!fresh).then_some(id)
-            }
-        };
         if let Some(allow) = self.cors.take() {
             h.insert(axum::http::header::ACCESS_CONTROL_ALLOW_ORIGIN, allow);
             h.insert(
@@ -396,9 +423,27 @@ impl Ctx {
             );
             h.append(axum::http::header::VARY, HeaderValue::from_static("origin"));
         }
+        let mut digits = [0u8; 32];
+        let (id, fresh) = match self.id.take() {
+            Some(id) => (id, false),
+            None => (fresh_id(&mut digits), true),
+        };
+        // One lookup: a handler's own id, if it set one, stays (and is logged).
+        let logged = match h.entry(&X_REQUEST_ID) {
+            axum::http::header::Entry::Occupied(e) => {
+                RequestId::Text(e.into_mut().to_str().unwrap_or(""))
+            }
+            axum::http::header::Entry::Vacant(e) => {
+                let id = e.insert(id);
+                if fresh {
+                    // Hex digits: logged as they are, without a check per byte.
+                    RequestId::Plain(&digits)
+                } else {
+                    RequestId::Text(id.to_str().unwrap_or(""))
+                }
+            }
+        };
         let elapsed = self.start.elapsed();
-        let status = resp.status().as_u16();
-        let error = resp.extensions().get::<ErrorKind>().map(|e| e.0);
         let metrics = self.shared.state.metrics();
         metrics.record(
             self.route,
@@ -406,11 +451,6 @@ impl Ctx {
             u64::try_from(elapsed.as_nanos()).unwrap_or(u64::MAX),
             error,
         );
-        // A fresh id is hex digits, read as text without a check per byte.
-        let logged = match &logged_id {
-            Some(id) => id.to_str().unwrap_or(""),
-            None => std::str::from_utf8(&digits).unwrap_or(""),
-        };
         request_log::answered(
             logged,
             self.method.as_str(),

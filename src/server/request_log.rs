@@ -295,7 +295,7 @@ impl Sink {
             Layout::Text => {
                 write_timestamp(out, now);
                 out.extend_from_slice(b"  INFO fechner::request: answered request_id=");
-                text_string(out, r.request_id);
+                r.request_id.write(out, Layout::Text);
                 out.extend_from_slice(b" method=");
                 out.extend_from_slice(r.method.as_bytes());
                 out.extend_from_slice(b" route=");
@@ -311,7 +311,7 @@ impl Sink {
                 out.extend_from_slice(
                     b"\",\"level\":\"INFO\",\"fields\":{\"message\":\"answered\",\"request_id\":",
                 );
-                json_string(out, r.request_id);
+                r.request_id.write(out, Layout::Json);
                 out.extend_from_slice(b",\"method\":");
                 json_string(out, r.method);
                 out.extend_from_slice(b",\"route\":");
@@ -327,10 +327,40 @@ impl Sink {
     }
 }
 
+/// A request id as the line is given it.
+#[derive(Debug, Clone, Copy)]
+pub enum RequestId<'a> {
+    /// Printable ASCII with nothing to escape (the service's own ids): written as it is.
+    Plain(&'a [u8]),
+    /// Any text (a client's id): escaped as the layout escapes strings.
+    Text(&'a str),
+}
+
+impl RequestId<'_> {
+    fn len(&self) -> usize {
+        match self {
+            RequestId::Plain(b) => b.len(),
+            RequestId::Text(s) => s.len(),
+        }
+    }
+
+    fn write(&self, out: &mut Vec<u8>, layout: Layout) {
+        match (self, layout) {
+            (RequestId::Plain(b), _) => {
+                out.push(b'"');
+                out.extend_from_slice(b);
+                out.push(b'"');
+            }
+            (RequestId::Text(s), Layout::Text) => text_string(out, s),
+            (RequestId::Text(s), Layout::Json) => json_string(out, s),
+        }
+    }
+}
+
 /// The fields of one request's line.
 #[derive(Debug, Clone, Copy)]
 struct RequestLine<'a> {
-    request_id: &'a str,
+    request_id: RequestId<'a>,
     method: &'a str,
     route: &'a str,
     status: u16,
@@ -402,8 +432,13 @@ fn push_status(out: &mut Vec<u8>, status: u16) {
 /// A duration in milliseconds, to the nanosecond.
 fn push_millis(out: &mut Vec<u8>, d: Duration) {
     let nanos = u64::try_from(d.as_nanos()).unwrap_or(u64::MAX);
-    push_uint(out, nanos / 1_000_000, 1);
-    out.push(b'.');
+    let millis = nanos / 1_000_000;
+    if millis < 10 {
+        out.extend_from_slice(&[b'0' + millis as u8, b'.']);
+    } else {
+        push_uint(out, millis, 1);
+        out.push(b'.');
+    }
     push_six(out, (nanos % 1_000_000) as u32);
 }
 
@@ -493,7 +528,13 @@ pub fn flush() {
 
 /// Logs the line of one answered request, if `RUST_LOG` lets request lines
 /// through: into the installed sink, else as an ordinary event.
-pub fn answered(request_id: &str, method: &str, route: &str, status: u16, latency: Duration) {
+pub fn answered(
+    request_id: RequestId<'_>,
+    method: &str,
+    route: &str,
+    status: u16,
+    latency: Duration,
+) {
     match SINK.get() {
         Some(sink) => {
             if sink.enabled() {
@@ -509,7 +550,10 @@ pub fn answered(request_id: &str, method: &str, route: &str, status: u16, latenc
         }
         None => tracing::info!(
             target: REQUEST_LOG_TARGET,
-            request_id,
+            request_id = match request_id {
+                RequestId::Plain(b) => std::str::from_utf8(b).unwrap_or(""),
+                RequestId::Text(s) => s,
+            },
             method,
             route,
             status,
@@ -561,7 +605,7 @@ mod tests {
     fn request_line(sink: &Sink, id: &str) -> Vec<u8> {
         let mut line = Vec::new();
         let r = RequestLine {
-            request_id: id,
+            request_id: RequestId::Text(id),
             method: "GET",
             route: "/healthz",
             status: 200,
@@ -600,6 +644,26 @@ mod tests {
         );
         let line = String::from_utf8(request_line(&text, "a\"b\\")).unwrap_or_default();
         assert!(line.contains(r#" request_id="a\"b\\" "#), "{line}");
+
+        // The service's own ids as they are; latencies past 10 ms in full.
+        for (sink, expected) in [
+            (&text, " request_id=\"00ff\" method=POST route=\"/v1/decide\" status=503 latency_ms=12345.000678\n"),
+            (&json, ",\"request_id\":\"00ff\",\"method\":\"POST\",\"route\":\"/v1/decide\",\"status\":503,\"latency_ms\":12345.000678},\"target\":\"fechner::request\"}\n"),
+        ] {
+            let mut line = Vec::new();
+            sink.request_line(
+                &mut line,
+                &RequestLine {
+                    request_id: RequestId::Plain(b"00ff"),
+                    method: "POST",
+                    route: "/v1/decide",
+                    status: 503,
+                    latency: Duration::from_nanos(12_345_000_678),
+                },
+            );
+            let line = String::from_utf8(line).unwrap_or_default();
+            assert!(line.ends_with(expected), "{line}");
+        }
     }
 
     /// Strings written without serde_json are written as it writes them.
