@@ -2,23 +2,24 @@
 
 use crate::server::error::ApiError;
 use crate::server::state::AppState;
+use axum::body::Body;
 use axum::extract::State;
 use axum::http::{header, HeaderValue};
-use axum::response::IntoResponse;
+use axum::response::Response;
 use axum::Json;
 use serde_json::{json, Value};
 use std::sync::OnceLock;
 
 /// `GET /healthz`: 200 while the process runs. The body is a constant: a
-/// probe costs no allocation and no serialisation.
-pub async fn healthz() -> impl IntoResponse {
-    (
-        [(
-            header::CONTENT_TYPE,
-            HeaderValue::from_static("application/json"),
-        )],
-        r#"{"status":"ok"}"#,
-    )
+/// probe costs no allocation and no serialisation, and its one header is
+/// set once (a `&str` answer would set `text/plain` first, to be replaced).
+pub async fn healthz() -> Response {
+    let mut resp = Response::new(Body::from(r#"{"status":"ok"}"#));
+    resp.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/json"),
+    );
+    resp
 }
 
 /// `GET /readyz`: 200 once the libraries are loaded, 503 before.
