@@ -3,6 +3,7 @@
 
 use super::cache::WeightCache;
 use super::route_stats::{Histogram, RouteTable, LATENCY_BUCKETS};
+use super::shard::{self, SHARDS};
 use dashmap::DashMap;
 use std::fmt::Write as _;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -46,23 +47,31 @@ struct ReloadCounters {
     last_failed: AtomicBool,
 }
 
-/// Decisions counted per policy of one library, plus those where no policy acted.
+/// Decisions counted per policy of one library, plus those where no policy
+/// acted. Kept in [`SHARDS`] rows, one per writing thread (see
+/// [`super::shard`]), summed when read: two worker threads deciding on the
+/// same library do not write the same cache line.
 #[derive(Debug)]
 pub struct DecisionCounters {
     policies: Vec<String>,
-    chosen: Vec<AtomicU64>,
-    none: AtomicU64,
+    /// `rows[shard][p]`: decisions that chose policy p; at the number of
+    /// policies, those where none acted; then padding to the next row.
+    rows: Box<[Box<[AtomicU64]>]>,
 }
+
+/// Counters past a row's own, so that rows of different shards never share
+/// a cache line (128 bytes, two lines on most machines, as the prefetcher
+/// takes them in pairs).
+const ROW_PADDING: usize = 16;
 
 impl DecisionCounters {
     /// Counters for these policy names.
     pub fn new(policies: Vec<String>) -> Self {
-        let chosen = policies.iter().map(|_| AtomicU64::new(0)).collect();
-        DecisionCounters {
-            policies,
-            chosen,
-            none: AtomicU64::new(0),
-        }
+        let width = policies.len() + 1 + ROW_PADDING;
+        let rows = (0..SHARDS)
+            .map(|_| (0..width).map(|_| AtomicU64::new(0)).collect())
+            .collect();
+        DecisionCounters { policies, rows }
     }
 
     /// Whether these counters are for exactly these policy names.
@@ -70,26 +79,42 @@ impl DecisionCounters {
         self.policies == policies
     }
 
+    /// The writing thread's row.
+    fn row(&self) -> &[AtomicU64] {
+        self.rows.get(shard::slot()).map_or(&[], |r| &r[..])
+    }
+
     /// Counts one decision (`None`: no policy acted).
     pub fn record(&self, chosen: Option<usize>) {
-        match chosen.and_then(|p| self.chosen.get(p)) {
-            Some(c) => c.fetch_add(1, Ordering::Relaxed),
-            None => self.none.fetch_add(1, Ordering::Relaxed),
-        };
+        let n = self.policies.len();
+        let slot = chosen.filter(|&p| p < n).unwrap_or(n);
+        if let Some(c) = self.row().get(slot) {
+            c.fetch_add(1, Ordering::Relaxed);
+        }
     }
 
     /// Counts many decisions at once: `counts[p]` chose policy p, and the
     /// last entry (at the number of policies) counts those where none acted.
     pub fn record_counts(&self, counts: &[u64]) {
-        for (p, &n) in counts.iter().enumerate() {
-            if n == 0 {
+        let n = self.policies.len();
+        let row = self.row();
+        for (p, &k) in counts.iter().enumerate() {
+            if k == 0 {
                 continue;
             }
-            match self.chosen.get(p) {
-                Some(c) => c.fetch_add(n, Ordering::Relaxed),
-                None => self.none.fetch_add(n, Ordering::Relaxed),
-            };
+            if let Some(c) = row.get(p.min(n)) {
+                c.fetch_add(k, Ordering::Relaxed);
+            }
         }
+    }
+
+    /// Decisions counted at `slot` (a policy, or the number of policies for none).
+    fn total(&self, slot: usize) -> u64 {
+        self.rows
+            .iter()
+            .filter_map(|r| r.get(slot))
+            .map(|c| c.load(Ordering::Relaxed))
+            .sum()
     }
 }
 
@@ -205,18 +230,18 @@ pub fn render(m: &Metrics, shown: &Shown<'_>) -> String {
     let _ = writeln!(out, "# TYPE fechner_decisions_total counter");
     for &(id, c) in &shown.libraries {
         let id = escape(id);
-        for (name, n) in c.policies.iter().zip(&c.chosen) {
+        for (p, name) in c.policies.iter().enumerate() {
             let _ = writeln!(
                 out,
                 "fechner_decisions_total{{library=\"{id}\",policy=\"{}\"}} {}",
                 escape(name),
-                n.load(Ordering::Relaxed)
+                c.total(p)
             );
         }
         let _ = writeln!(
             out,
             "fechner_decisions_total{{library=\"{id}\",policy=\"\"}} {}",
-            c.none.load(Ordering::Relaxed)
+            c.total(c.policies.len())
         );
     }
 
@@ -299,4 +324,32 @@ pub fn render(m: &Metrics, shown: &Shown<'_>) -> String {
         let _ = writeln!(out, "fechner_errors_total{{kind=\"{kind}\"}} {n}");
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Decisions counted from many threads (so many rows) add up, and a
+    /// policy past the names counts as none.
+    #[test]
+    fn decisions_add_up_across_threads() {
+        let c = std::sync::Arc::new(DecisionCounters::new(vec!["a".into(), "b".into()]));
+        let threads: Vec<_> = (0..2 * SHARDS)
+            .map(|_| {
+                let c = std::sync::Arc::clone(&c);
+                std::thread::spawn(move || {
+                    c.record(Some(1));
+                    c.record(None);
+                    c.record(Some(7));
+                    c.record_counts(&[2, 0, 1]);
+                })
+            })
+            .collect();
+        for t in threads {
+            assert!(t.join().is_ok());
+        }
+        let n = 2 * SHARDS as u64;
+        assert_eq!((c.total(0), c.total(1), c.total(2)), (2 * n, n, 3 * n));
+    }
 }
