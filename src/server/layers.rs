@@ -43,20 +43,34 @@ pub static X_REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 /// A new request id, its digits also left in `id`: 16 hex digits drawn once
 /// per process from its randomly keyed hasher, then 16 of a counter. Unique
 /// within the process and, by the random half, across restarts and
-/// replicas; made without a system call.
+/// replicas; made without a system call. Each thread takes the counter's
+/// values in blocks of [`ID_BLOCK`]: one shared atomic per block, not per id.
 fn fresh_id(id: &mut [u8; 32]) -> HeaderValue {
     static PREFIX: OnceLock<[u8; 16]> = OnceLock::new();
     static NEXT: AtomicU64 = AtomicU64::new(0);
+    thread_local! {
+        /// The next id of this thread's block, and the block's end.
+        static BLOCK: std::cell::Cell<(u64, u64)> = const { std::cell::Cell::new((0, 0)) };
+    }
     let prefix = PREFIX.get_or_init(|| {
         let mut h = std::collections::hash_map::RandomState::new().build_hasher();
         h.write_u64(u64::from(std::process::id()));
         hex16(h.finish())
     });
     id[..16].copy_from_slice(prefix);
-    id[16..].copy_from_slice(&hex16(NEXT.fetch_add(1, Ordering::Relaxed)));
+    let (mut next, mut end) = BLOCK.get();
+    if next == end {
+        next = NEXT.fetch_add(ID_BLOCK, Ordering::Relaxed);
+        end = next.saturating_add(ID_BLOCK);
+    }
+    BLOCK.set((next + 1, end));
+    id[16..].copy_from_slice(&hex16(next));
     // Hex digits are always a valid header value.
     HeaderValue::from_bytes(id).unwrap_or_else(|_| HeaderValue::from_static("0"))
 }
+
+/// Request ids a thread takes at once (see [`fresh_id`]).
+const ID_BLOCK: u64 = 256;
 
 /// `n` in 16 hex digits, a byte (two digits) at a time.
 fn hex16(n: u64) -> [u8; 16] {
@@ -478,5 +492,27 @@ mod tests {
         assert!(a.bytes().all(|c| c.is_ascii_hexdigit()));
         assert_eq!(a[..16], b[..16]);
         assert_ne!(a, b);
+    }
+
+    /// Ids of several threads, past a block each, never repeat.
+    #[test]
+    fn request_ids_are_unique_across_threads() {
+        let threads: Vec<_> = (0..3)
+            .map(|_| {
+                std::thread::spawn(|| {
+                    (0..2 * ID_BLOCK + 5)
+                        .map(|_| fresh_id(&mut [0; 32]).as_bytes().to_vec())
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        let mut all = std::collections::HashSet::new();
+        for t in threads {
+            for id in t.join().unwrap_or_default() {
+                assert_eq!(id.len(), 32);
+                assert!(all.insert(id));
+            }
+        }
+        assert_eq!(all.len() as u64, 3 * (2 * ID_BLOCK + 5));
     }
 }
