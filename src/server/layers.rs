@@ -20,7 +20,7 @@
 
 use super::error::{ApiError, ErrorKind};
 use super::metrics::UNMATCHED;
-use super::request_log::{self, RequestId};
+use super::request_log::{self, Logged};
 use super::state::AppState;
 use axum::extract::Request;
 use axum::http::{HeaderMap, HeaderName, HeaderValue, Method};
@@ -219,6 +219,23 @@ struct RouteInfo {
     index: usize,
     /// Whether the concurrency limit applies to it.
     limited: bool,
+    /// Whether its name needs no escaping in the log line.
+    plain: bool,
+}
+
+/// Paths a thread matched last, with their routes (see [`App::route_of`]).
+const CACHED_PATHS: usize = 4;
+
+/// Longest path kept in that cache.
+const CACHED_PATH_BYTES: usize = 48;
+
+#[derive(Debug, Clone, Copy)]
+struct CachedPath {
+    /// The [`Shared::id`] of the app that matched it.
+    app: u64,
+    len: usize,
+    path: [u8; CACHED_PATH_BYTES],
+    info: RouteInfo,
 }
 
 /// What every request's pipeline reads: the state, and the router's route
@@ -229,7 +246,9 @@ struct RouteInfo {
 struct Shared {
     state: AppState,
     routes: matchit::Router<RouteInfo>,
-    unmatched: usize,
+    unmatched: RouteInfo,
+    /// This app's number in the process, for the cache of matched paths.
+    id: u64,
 }
 
 /// The service: the pipeline around the whole router (see the module's
@@ -250,14 +269,21 @@ impl App {
     /// `router` (whose routes are `templates`) in the pipeline of `state`'s
     /// settings and counters.
     pub fn new(router: Router, state: AppState, templates: &[&str]) -> App {
+        static APPS: AtomicU64 = AtomicU64::new(0);
         let table = state.metrics().routes();
-        let unmatched = table.index(UNMATCHED);
+        // Plain: the name the table logs under the index, checked once.
+        let info = |name: &str, limited: bool| {
+            let index = table.index(name);
+            RouteInfo {
+                index,
+                limited,
+                plain: request_log::plain(table.name(index)),
+            }
+        };
+        let unmatched = info(UNMATCHED, false);
         let mut routes = matchit::Router::new();
         for &template in templates {
-            let info = RouteInfo {
-                index: table.index(template),
-                limited: !bypasses_limit(template),
-            };
+            let info = info(template, !bypasses_limit(template));
             // The router took the same templates, so none conflicts; one that
             // did would be counted as unmatched, never refused.
             let _ = routes.insert(template, info);
@@ -268,8 +294,51 @@ impl App {
                 state,
                 routes,
                 unmatched,
+                id: APPS.fetch_add(1, Ordering::Relaxed),
             }),
         }
+    }
+
+    /// The route of `path`, as the router matches it. The last few paths a
+    /// thread matched are kept with their routes: most requests go to a
+    /// few paths, and comparing a path costs less than matching it again
+    /// (a route with a parameter costs a few hundred instructions to match).
+    fn route_of(&self, path: &str) -> RouteInfo {
+        thread_local! {
+            static PATHS: std::cell::RefCell<([Option<CachedPath>; CACHED_PATHS], usize)> =
+                const { std::cell::RefCell::new(([None; CACHED_PATHS], 0)) };
+        }
+        let shared = &*self.shared;
+        let bytes = path.as_bytes();
+        let cacheable = bytes.len() <= CACHED_PATH_BYTES;
+        if cacheable {
+            let hit = PATHS.with_borrow(|(paths, _)| {
+                paths.iter().flatten().find_map(|c| {
+                    (c.app == shared.id && c.path.get(..c.len) == Some(bytes)).then_some(c.info)
+                })
+            });
+            if let Some(info) = hit {
+                return info;
+            }
+        }
+        let info = match shared.routes.at(path) {
+            Ok(m) => *m.value,
+            Err(_) => shared.unmatched,
+        };
+        if cacheable {
+            PATHS.with_borrow_mut(|(paths, next)| {
+                let mut entry = CachedPath {
+                    app: shared.id,
+                    len: bytes.len(),
+                    path: [0; CACHED_PATH_BYTES],
+                    info,
+                };
+                entry.path[..bytes.len()].copy_from_slice(bytes);
+                paths[*next % CACHED_PATHS] = Some(entry);
+                *next = (*next + 1) % CACHED_PATHS;
+            });
+        }
+        info
     }
 }
 
@@ -284,11 +353,8 @@ impl Service<Request> for App {
 
     fn call(&mut self, req: Request) -> Answer {
         let start = Instant::now();
+        let route = self.route_of(req.uri().path());
         let shared = &self.shared;
-        let (route, limited) = match shared.routes.at(req.uri().path()) {
-            Ok(m) => (m.value.index, m.value.limited),
-            Err(_) => (shared.unmatched, false),
-        };
         let config = shared.state.config();
         let heads = Heads::of(req.headers());
         let id = heads.id.cloned();
@@ -317,10 +383,10 @@ impl Service<Request> for App {
             let limit = config.body_limit_for(req.uri().path());
             tokio::spawn(discard(req.into_body()));
             Stage::Now(Some(ApiError::PayloadTooLarge(limit).into_response()))
-        } else if limited && !shared.state.permits().take() {
+        } else if route.limited && !shared.state.permits().take() {
             Stage::Now(Some(ApiError::Overloaded.into_response()))
         } else {
-            ctx.permit = limited;
+            ctx.permit = route.limited;
             Stage::Running {
                 work: self.router.call(req),
                 timer: None,
@@ -357,7 +423,7 @@ enum Stage {
 struct Ctx {
     shared: Arc<Shared>,
     start: Instant,
-    route: usize,
+    route: RouteInfo,
     method: Method,
     /// The client's request id, if it sent one.
     id: Option<HeaderValue>,
@@ -445,22 +511,22 @@ impl Ctx {
         // One lookup: a handler's own id, if it set one, stays (and is logged).
         let logged = match h.entry(&X_REQUEST_ID) {
             axum::http::header::Entry::Occupied(e) => {
-                RequestId::Text(e.into_mut().to_str().unwrap_or(""))
+                Logged::Text(e.into_mut().to_str().unwrap_or(""))
             }
             axum::http::header::Entry::Vacant(e) => {
                 let id = e.insert(id);
                 if fresh {
                     // Hex digits: logged as they are, without a check per byte.
-                    RequestId::Plain(&digits)
+                    Logged::Plain(&digits)
                 } else {
-                    RequestId::Text(id.to_str().unwrap_or(""))
+                    Logged::Text(id.to_str().unwrap_or(""))
                 }
             }
         };
         let elapsed = self.start.elapsed();
         let metrics = self.shared.state.metrics();
         metrics.record(
-            self.route,
+            self.route.index,
             status,
             u64::try_from(elapsed.as_nanos()).unwrap_or(u64::MAX),
             error,
@@ -468,7 +534,10 @@ impl Ctx {
         request_log::answered(
             logged,
             self.method.as_str(),
-            metrics.routes().name(self.route),
+            match metrics.routes().name(self.route.index) {
+                name if self.route.plain => Logged::Plain(name.as_bytes()),
+                name => Logged::Text(name),
+            },
             status,
             elapsed,
         );
@@ -514,5 +583,50 @@ mod tests {
             }
         }
         assert_eq!(all.len() as u64, 3 * (2 * ID_BLOCK + 5));
+    }
+
+    /// The cache of matched paths answers as the matcher does, for each app
+    /// apart (the same path, two apps of different routes).
+    #[test]
+    fn cached_routes_are_the_matchers() {
+        let state = AppState::new(vec![], super::super::Config::default());
+        let app = super::super::app(state.clone());
+        let other = App::new(Router::new(), state, &["/v1/libraries/{id}/decide"]);
+        let name =
+            |a: &App, r: RouteInfo| a.shared.state.metrics().routes().name(r.index).to_string();
+        for path in [
+            "/healthz",
+            "/v1/libraries/fig5/decide",
+            "/v1/libraries/fig5/decide/batch",
+            "/v1/libraries//decide",
+            "/v1/episodes/abc",
+            "/nope",
+            "/healthz/",
+            "/",
+            "/v1/libraries/a-very-long-library-name-past-the-cache-of-paths/decide",
+        ] {
+            for a in [&app, &other, &app, &other] {
+                let want = match a.shared.routes.at(path) {
+                    Ok(m) => *m.value,
+                    Err(_) => a.shared.unmatched,
+                };
+                let got = a.route_of(path);
+                assert_eq!(
+                    (got.index, got.limited),
+                    (want.index, want.limited),
+                    "{path}"
+                );
+                assert!(got.plain);
+                assert_eq!(name(a, got), name(a, want));
+            }
+        }
+        assert_eq!(
+            name(&app, app.route_of("/v1/libraries/x/decide")),
+            "/v1/libraries/{id}/decide"
+        );
+        assert_eq!(name(&app, app.route_of("/healthz")), "/healthz");
+        assert_eq!(name(&other, other.route_of("/healthz")), UNMATCHED);
+        assert!(app.route_of("/v1/decide").limited);
+        assert!(!app.route_of("/metrics").limited);
     }
 }

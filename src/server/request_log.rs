@@ -299,7 +299,7 @@ impl Sink {
                 out.extend_from_slice(b" method=");
                 out.extend_from_slice(r.method.as_bytes());
                 out.extend_from_slice(b" route=");
-                text_string(out, r.route);
+                r.route.write(out, Layout::Text);
                 out.extend_from_slice(b" status=");
                 push_status(out, r.status);
                 out.extend_from_slice(b" latency_ms=");
@@ -315,7 +315,7 @@ impl Sink {
                 out.extend_from_slice(b",\"method\":");
                 json_string(out, r.method);
                 out.extend_from_slice(b",\"route\":");
-                json_string(out, r.route);
+                r.route.write(out, Layout::Json);
                 out.extend_from_slice(b",\"status\":");
                 push_status(out, r.status);
                 out.extend_from_slice(b",\"latency_ms\":");
@@ -327,32 +327,33 @@ impl Sink {
     }
 }
 
-/// A request id as the line is given it.
+/// A string field (the request id, the route) as the line is given it.
 #[derive(Debug, Clone, Copy)]
-pub enum RequestId<'a> {
-    /// Printable ASCII with nothing to escape (the service's own ids): written as it is.
+pub enum Logged<'a> {
+    /// Printable ASCII with nothing to escape (the service's own ids and
+    /// route names, checked where they are made): written as it is.
     Plain(&'a [u8]),
     /// Any text (a client's id): escaped as the layout escapes strings.
     Text(&'a str),
 }
 
-impl RequestId<'_> {
+impl Logged<'_> {
     fn len(&self) -> usize {
         match self {
-            RequestId::Plain(b) => b.len(),
-            RequestId::Text(s) => s.len(),
+            Logged::Plain(b) => b.len(),
+            Logged::Text(s) => s.len(),
         }
     }
 
     fn write(&self, out: &mut Vec<u8>, layout: Layout) {
         match (self, layout) {
-            (RequestId::Plain(b), _) => {
+            (Logged::Plain(b), _) => {
                 out.push(b'"');
                 out.extend_from_slice(b);
                 out.push(b'"');
             }
-            (RequestId::Text(s), Layout::Text) => text_string(out, s),
-            (RequestId::Text(s), Layout::Json) => json_string(out, s),
+            (Logged::Text(s), Layout::Text) => text_string(out, s),
+            (Logged::Text(s), Layout::Json) => json_string(out, s),
         }
     }
 }
@@ -360,9 +361,9 @@ impl RequestId<'_> {
 /// The fields of one request's line.
 #[derive(Debug, Clone, Copy)]
 struct RequestLine<'a> {
-    request_id: RequestId<'a>,
+    request_id: Logged<'a>,
     method: &'a str,
-    route: &'a str,
+    route: Logged<'a>,
     status: u16,
     latency: Duration,
 }
@@ -384,7 +385,7 @@ fn since_epoch() -> Duration {
 /// Whether `s` is printable ASCII with nothing to escape (ids, routes):
 /// written as it is, in either layout. (A fold rather than `all`: no early
 /// exit, so it vectorizes.)
-fn plain(s: &str) -> bool {
+pub fn plain(s: &str) -> bool {
     s.bytes().fold(true, |plain, b| {
         plain & matches!(b, b' '..=b'~') & (b != b'"') & (b != b'\\')
     })
@@ -529,9 +530,9 @@ pub fn flush() {
 /// Logs the line of one answered request, if `RUST_LOG` lets request lines
 /// through: into the installed sink, else as an ordinary event.
 pub fn answered(
-    request_id: RequestId<'_>,
+    request_id: Logged<'_>,
     method: &str,
-    route: &str,
+    route: Logged<'_>,
     status: u16,
     latency: Duration,
 ) {
@@ -551,11 +552,14 @@ pub fn answered(
         None => tracing::info!(
             target: REQUEST_LOG_TARGET,
             request_id = match request_id {
-                RequestId::Plain(b) => std::str::from_utf8(b).unwrap_or(""),
-                RequestId::Text(s) => s,
+                Logged::Plain(b) => std::str::from_utf8(b).unwrap_or(""),
+                Logged::Text(s) => s,
             },
             method,
-            route,
+            route = match route {
+                Logged::Plain(b) => std::str::from_utf8(b).unwrap_or(""),
+                Logged::Text(s) => s,
+            },
             status,
             latency_ms = latency.as_secs_f64() * 1e3,
             "answered"
@@ -605,9 +609,9 @@ mod tests {
     fn request_line(sink: &Sink, id: &str) -> Vec<u8> {
         let mut line = Vec::new();
         let r = RequestLine {
-            request_id: RequestId::Text(id),
+            request_id: Logged::Text(id),
             method: "GET",
-            route: "/healthz",
+            route: Logged::Text("/healthz"),
             status: 200,
             latency: Duration::from_nanos(1_234_567),
         };
@@ -654,9 +658,9 @@ mod tests {
             sink.request_line(
                 &mut line,
                 &RequestLine {
-                    request_id: RequestId::Plain(b"00ff"),
+                    request_id: Logged::Plain(b"00ff"),
                     method: "POST",
-                    route: "/v1/decide",
+                    route: Logged::Plain(b"/v1/decide"),
                     status: 503,
                     latency: Duration::from_nanos(12_345_000_678),
                 },
