@@ -28,11 +28,12 @@
 //!   place of states).
 //! - `metrics`: the counters and their text; `route_stats`: requests and
 //!   latency by route and status, lock-free. `layers`: the one pipeline
-//!   around every handler (request ids, body limits, concurrency, timeout,
-//!   counters, the log line); `request_log`: the buffered per-request line;
+//!   around the whole router, [`App`] (request ids, body limits,
+//!   concurrency, timeout, counters, the log line); `request_log`: the
+//!   buffered per-request line;
 //!   `permits`: the concurrency limit; `shard`: per-thread shards of the
 //!   counters and log buffers.
-//! - `app`: the router of every route and its layers, and [`run`].
+//! - `app`: the router of every route inside the pipeline, and [`run`].
 //! - `bearer`: bearer tokens, compared in constant time.
 //! - `error`: the one error type, [`ApiError`]. `extract`: extractors that
 //!   answer in it; `shape`: serde's shape errors in the service's words. `ids`: unguessable ids. `startup`: `fechner serve`.
