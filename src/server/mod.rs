@@ -1,7 +1,8 @@
 //! The HTTP/JSON decision service (reference §7).
 //!
-//! [`app`] builds the router over an [`AppState`]; [`run`] serves it on an
-//! already bound listener until a shutdown future resolves;
+//! [`app()`] builds the service (the router inside the pipeline) over an
+//! [`AppState`]; [`run`] serves it on an already bound listener until a
+//! shutdown future resolves;
 //! [`serve_command`] is `fechner serve`: settings, logging, loading,
 //! binding, signals.
 //!
