@@ -1,7 +1,8 @@
 //! The HTTP/JSON decision service (reference §7).
 //!
-//! [`app`] builds the router over an [`AppState`]; [`run`] serves it on an
-//! already bound listener until a shutdown future resolves;
+//! [`app()`] builds the service (the router inside the pipeline) over an
+//! [`AppState`]; [`run`] serves it on an already bound listener until a
+//! shutdown future resolves;
 //! [`serve_command`] is `fechner serve`: settings, logging, loading,
 //! binding, signals.
 //!
@@ -28,10 +29,12 @@
 //!   place of states).
 //! - `metrics`: the counters and their text; `route_stats`: requests and
 //!   latency by route and status, lock-free. `layers`: the one pipeline
-//!   around every handler (request ids, body limits, concurrency, timeout,
-//!   counters, the log line); `request_log`: the buffered per-request line;
-//!   `permits`: the concurrency limit.
-//! - `app`: the router of every route and its layers, and [`run`].
+//!   around the whole router, [`App`] (request ids, body limits,
+//!   concurrency, timeout, counters, the log line); `request_log`: the
+//!   buffered per-request line;
+//!   `permits`: the concurrency limit; `shard`: per-thread shards of the
+//!   counters and log buffers.
+//! - `app`: the router of every route inside the pipeline, and [`run`].
 //! - `bearer`: bearer tokens, compared in constant time.
 //! - `error`: the one error type, [`ApiError`]. `extract`: extractors that
 //!   answer in it; `shape`: serde's shape errors in the service's words. `ids`: unguessable ids. `startup`: `fechner serve`.
@@ -60,6 +63,7 @@ mod request_log;
 mod route_stats;
 mod routes;
 mod shape;
+mod shard;
 mod startup;
 mod state;
 
@@ -68,6 +72,7 @@ pub use batch::MAX_BATCH_ITEMS;
 pub use config::{Config, LearnConfig, LogFormat, ServeArgs};
 pub use decision::DecideRequest;
 pub use error::ApiError;
+pub use layers::App;
 pub use registry::{load_set, LibrarySet, REFERENCE_ID};
 pub use request_log::REQUEST_LOG_TARGET;
 pub use startup::serve_command;
