@@ -181,6 +181,36 @@ async fn signals_drain_in_flight_requests_then_exit_0() {
     }
 }
 
+/// Request lines wait in their worker's buffer for up to the flush
+/// interval: those of requests answered just before SIGTERM are written out
+/// on the way down, none lost (a client's id is logged quoted).
+#[tokio::test]
+async fn request_lines_answered_before_a_signal_are_written_at_exit() {
+    let dir = demo_dir();
+    let mut server = start(dir.path(), &[]);
+    let client = reqwest::Client::new();
+    let ids: Vec<String> = (0..20).map(|i| format!("last-{i}")).collect();
+    for id in &ids {
+        let reply = client
+            .get(format!("{}/healthz", server.base))
+            .header("x-request-id", id)
+            .send()
+            .await
+            .expect("healthz");
+        assert_eq!(reply.status(), 200);
+    }
+    server.signal("TERM");
+    let (code, _) = server.wait_exit(Duration::from_secs(10));
+    assert_eq!(code, Some(0));
+    let log = server.output();
+    for id in &ids {
+        assert!(
+            log.contains(&format!("request_id=\"{id}\" ")),
+            "no line for {id}:\n{log}"
+        );
+    }
+}
+
 /// A request still in flight after `--shutdown-grace` (its body never
 /// comes) does not hold the process: it exits 0 about the grace later.
 #[tokio::test]
