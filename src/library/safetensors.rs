@@ -22,6 +22,7 @@ use super::file::{horizon_of, RawDefaults};
 use super::mapped::{Mapped, MappedFile};
 use super::{distribution, laplace_grid, Library, LibraryError, Numbers, Parts, Reading, FORMAT};
 use crate::maths::policy::{Action, Policy};
+use crate::maths::rows::Row;
 use crate::maths::InputError;
 use ::safetensors::tensor::{Metadata, TensorInfo};
 use ::safetensors::{Dtype, View};
@@ -42,6 +43,16 @@ pub const F32_PRECISION: f64 = 1e-7;
 
 /// Tensors at least this large are read (or checked) in parallel pieces.
 const PARALLEL_BYTES: usize = 64 << 20;
+
+/// Threads to read or check `bytes` of a tensor with: one below
+/// [`PARALLEL_BYTES`], else one per core (at most 8).
+fn workers_for(bytes: usize) -> usize {
+    if bytes >= PARALLEL_BYTES {
+        std::thread::available_parallelism().map_or(1, |n| n.get().min(8))
+    } else {
+        1
+    }
+}
 
 /// Files at least this large are mapped rather than read (below it, a copy
 /// costs little and the file may change freely once loaded).
@@ -134,12 +145,7 @@ impl Data<'_> {
         let size = std::mem::size_of::<T>();
         let count = (end - begin) / size;
         let mut out = vec![T::zeroed(); count];
-        let bytes = end - begin;
-        let workers = if bytes >= PARALLEL_BYTES {
-            std::thread::available_parallelism().map_or(1, |n| n.get().min(8))
-        } else {
-            1
-        };
+        let workers = workers_for(end - begin);
         let per = count.div_ceil(workers.max(1)).max(1);
         let bad = |what: String| format!("tensor {name:?}: {what}");
         let results: Vec<Result<(), String>> = std::thread::scope(|scope| {
@@ -185,8 +191,8 @@ impl Data<'_> {
             if let Some(numbers) = mapped {
                 file.read_ahead(begin, end - begin);
                 return match numbers.as_row() {
-                    crate::maths::rows::Row::F32(xs) => all_finite_parallel(xs),
-                    crate::maths::rows::Row::F64(xs) => all_finite_parallel(xs),
+                    Row::F32(xs) => all_finite_parallel(xs),
+                    Row::F64(xs) => all_finite_parallel(xs),
                 }
                 .then_some(numbers)
                 .ok_or_else(|| format!("tensor {name:?}: numbers must be finite"));
@@ -202,12 +208,7 @@ impl Data<'_> {
 /// Whether every one of `xs` is acceptable, checked in parallel pieces
 /// when they are large.
 fn all_finite_parallel<T: Checked + Sync>(xs: &[T]) -> bool {
-    let bytes = std::mem::size_of_val(xs);
-    let workers = if bytes >= PARALLEL_BYTES {
-        std::thread::available_parallelism().map_or(1, |n| n.get().min(8))
-    } else {
-        1
-    };
+    let workers = workers_for(std::mem::size_of_val(xs));
     if workers <= 1 {
         return T::all_ok(xs);
     }
