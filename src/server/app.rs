@@ -1,74 +1,49 @@
-//! The router: every route of reference §7 with its layers, and [`run`],
+//! The routes: every route of reference §7 in its pipeline, and [`run`],
 //! which serves it on a bound listener until a shutdown future resolves.
 
-use super::error::ApiError;
 use super::layers;
+use super::route::{endpoint, Route};
 use super::routes::{
     self, admin, decide, episodes, heads, health, libraries, rollout, transitions, web,
 };
 use super::state::AppState;
-use axum::http::{Method, Uri};
-use axum::routing::{delete, get, post, MethodRouter};
-use axum::Router;
 use axum::ServiceExt as _;
 use std::future::Future;
 
-async fn not_found(uri: Uri) -> ApiError {
-    ApiError::NoRoute(uri.path().to_string())
-}
-
-async fn method_not_allowed(method: Method) -> ApiError {
-    ApiError::MethodNotAllowed(method.to_string())
-}
-
 /// Every route of reference §7: its template and its handlers. The
 /// pipeline counts requests by these same templates.
-fn routes() -> Vec<(&'static str, MethodRouter<AppState>)> {
+fn routes() -> Vec<Route> {
     vec![
-        ("/", get(web::index)),
-        ("/healthz", get(health::healthz)),
-        ("/readyz", get(health::readyz)),
-        ("/metrics", get(routes::metrics::metrics)),
-        ("/openapi.json", get(health::openapi)),
-        ("/v1/libraries", get(libraries::list)),
-        ("/v1/libraries/{id}", get(libraries::get)),
-        ("/v1/libraries/{id}/decide", post(decide::decide)),
-        ("/v1/libraries/{id}/decide/batch", post(decide::batch)),
-        ("/v1/libraries/{id}/model", get(libraries::model)),
-        (
-            "/v1/libraries/{id}/timeline",
-            get(libraries::timeline).post(libraries::timeline_at_observation),
-        ),
-        ("/v1/libraries/{id}/episodes", post(episodes::start)),
-        ("/v1/libraries/{id}/rollout", post(rollout::rollout)),
-        (
-            "/v1/libraries/{id}/transitions",
-            post(transitions::transitions),
-        ),
-        ("/v1/episodes/{id}/step", post(episodes::step)),
-        ("/v1/episodes/{id}", delete(episodes::end)),
-        ("/v1/weights", post(heads::weights)),
-        ("/v1/decide", post(heads::decide)),
-        ("/v1/decide/batch", post(heads::batch)),
-        ("/admin/reload", post(admin::reload)),
+        Route::new("/").get(endpoint!(web::index)),
+        Route::new("/healthz").get(endpoint!(health::healthz)),
+        Route::new("/readyz").get(endpoint!(health::readyz)),
+        Route::new("/metrics").get(endpoint!(routes::metrics::metrics)),
+        Route::new("/openapi.json").get(endpoint!(health::openapi)),
+        Route::new("/v1/libraries").get(endpoint!(libraries::list)),
+        Route::new("/v1/libraries/{id}").get(endpoint!(libraries::get)),
+        Route::new("/v1/libraries/{id}/decide").post(endpoint!(decide::decide)),
+        Route::new("/v1/libraries/{id}/decide/batch").post(endpoint!(decide::batch)),
+        Route::new("/v1/libraries/{id}/model").get(endpoint!(libraries::model)),
+        Route::new("/v1/libraries/{id}/timeline")
+            .get(endpoint!(libraries::timeline))
+            .post(endpoint!(libraries::timeline_at_observation)),
+        Route::new("/v1/libraries/{id}/episodes").post(endpoint!(episodes::start)),
+        Route::new("/v1/libraries/{id}/rollout").post(endpoint!(rollout::rollout)),
+        Route::new("/v1/libraries/{id}/transitions").post(endpoint!(transitions::transitions)),
+        Route::new("/v1/episodes/{id}/step").post(endpoint!(episodes::step)),
+        Route::new("/v1/episodes/{id}").delete(endpoint!(episodes::end)),
+        Route::new("/v1/weights").post(endpoint!(heads::weights)),
+        Route::new("/v1/decide").post(endpoint!(heads::decide)),
+        Route::new("/v1/decide/batch").post(endpoint!(heads::batch)),
+        Route::new("/admin/reload").post(endpoint!(admin::reload)),
     ]
 }
 
-/// The service of every endpoint of reference §7: the router inside the
+/// The service of every endpoint of reference §7: its routes inside the
 /// pipeline of request ids, metrics, the log line, the timeout, the
 /// concurrency limit and the body limits ([`layers::App`]).
 pub fn app(state: AppState) -> layers::App {
-    let routes = routes();
-    let templates: Vec<&'static str> = routes.iter().map(|(t, _)| *t).collect();
-    let router = routes
-        .into_iter()
-        .fold(Router::new(), |r, (template, handlers)| {
-            r.route(template, handlers)
-        })
-        .fallback(not_found)
-        .method_not_allowed_fallback(method_not_allowed)
-        .with_state(state.clone());
-    layers::App::new(router, state, &templates)
+    layers::App::new(&routes(), state)
 }
 
 /// Serves [`app`] on `listener` until `shutdown` resolves, then finishes the

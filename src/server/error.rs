@@ -19,6 +19,8 @@ pub enum ApiError {
     MalformedJson(String),
     /// The query string does not parse (400).
     BadQuery(String),
+    /// A path parameter does not decode (400, of the same type as a query).
+    BadPath(String),
     /// A missing or wrong admin token (401).
     Unauthorized,
     /// No library with this id (404).
@@ -69,7 +71,9 @@ impl ApiError {
     /// The HTTP status.
     pub fn status(&self) -> StatusCode {
         match self {
-            ApiError::MalformedJson(_) | ApiError::BadQuery(_) => StatusCode::BAD_REQUEST,
+            ApiError::MalformedJson(_) | ApiError::BadQuery(_) | ApiError::BadPath(_) => {
+                StatusCode::BAD_REQUEST
+            }
             ApiError::Unauthorized | ApiError::LearnUnauthorized => StatusCode::UNAUTHORIZED,
             ApiError::LearningOff(_) => StatusCode::NOT_FOUND,
             ApiError::LogUnavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
@@ -95,7 +99,7 @@ impl ApiError {
     pub fn slug(&self) -> &'static str {
         match self {
             ApiError::MalformedJson(_) => "malformed-json",
-            ApiError::BadQuery(_) => "bad-query",
+            ApiError::BadQuery(_) | ApiError::BadPath(_) => "bad-query",
             ApiError::Unauthorized => "unauthorized",
             ApiError::UnknownLibrary(_) => "unknown-library",
             ApiError::UnknownEpisode(_) => "unknown-episode",
@@ -122,6 +126,7 @@ impl ApiError {
         match self {
             ApiError::MalformedJson(_) => "malformed JSON",
             ApiError::BadQuery(_) => "unparseable query string",
+            ApiError::BadPath(_) => "unparseable path",
             ApiError::Unauthorized => "missing or wrong admin token",
             ApiError::UnknownLibrary(_) => "unknown library",
             ApiError::UnknownEpisode(_) => "unknown episode",
@@ -148,6 +153,7 @@ impl ApiError {
         match self {
             ApiError::MalformedJson(m) => format!("the body is not valid JSON: {m}"),
             ApiError::BadQuery(m) => format!("the query string does not parse: {m}"),
+            ApiError::BadPath(m) => m.clone(),
             ApiError::Unauthorized => "send the admin token as `Authorization: Bearer $FECHNER_ADMIN_TOKEN`".into(),
             ApiError::UnknownLibrary(id) => format!("no library {id:?}: GET /v1/libraries lists them"),
             ApiError::UnknownEpisode(id) => {
@@ -188,6 +194,7 @@ impl ApiError {
         matches!(
             self,
             ApiError::BadQuery(_)
+                | ApiError::BadPath(_)
                 | ApiError::Unauthorized
                 | ApiError::NoRoute(_)
                 | ApiError::AdminDisabled(_)

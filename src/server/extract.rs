@@ -5,7 +5,7 @@ use super::shape;
 use super::state::AppState;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{FromRequest, FromRequestParts, Request};
+use axum::extract::{FromRef, FromRequest, FromRequestParts, Request};
 use axum::http::header::CONTENT_TYPE;
 use axum::http::request::Parts;
 use axum::http::{HeaderMap, StatusCode};
@@ -82,13 +82,13 @@ pub fn parse_json_at<'a, T: Deserialize<'a>>(bytes: &'a [u8], base: &str) -> Res
     Ok(value)
 }
 
-impl<T> FromRequest<AppState> for JsonBody<T>
+impl<T> FromRequest<Routed> for JsonBody<T>
 where
     T: DeserializeOwned,
 {
     type Rejection = ApiError;
 
-    async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
+    async fn from_request(req: Request, state: &Routed) -> Result<Self, Self::Rejection> {
         let JsonBytes(bytes) = JsonBytes::from_request(req, state).await?;
         parse_json(&bytes).map(JsonBody)
     }
@@ -99,15 +99,23 @@ where
 #[derive(Debug)]
 pub struct JsonBytes(pub Bytes);
 
-impl FromRequest<AppState> for JsonBytes {
-    type Rejection = ApiError;
-
-    async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
+impl JsonBytes {
+    /// The body of `req`, read under `state`'s limit of its route: for a
+    /// handler that reads it after checks of its own.
+    pub async fn read(req: Request, state: &AppState) -> Result<JsonBytes, ApiError> {
         if !is_json(req.headers()) {
             return Err(ApiError::UnsupportedMediaType);
         }
         let limit = state.config().body_limit_for(req.uri().path());
         read_body(req.into_body(), limit).await.map(JsonBytes)
+    }
+}
+
+impl FromRequest<Routed> for JsonBytes {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &Routed) -> Result<Self, Self::Rejection> {
+        JsonBytes::read(req, &state.app).await
     }
 }
 
@@ -147,11 +155,11 @@ async fn read_body(body: axum::body::Body, limit: usize) -> Result<Bytes, ApiErr
 #[derive(Debug)]
 pub struct IgnoredBody;
 
-impl FromRequest<AppState> for IgnoredBody {
+impl FromRequest<Routed> for IgnoredBody {
     type Rejection = ApiError;
 
-    async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
-        let limit = state.config().body_limit_for(req.uri().path());
+    async fn from_request(req: Request, state: &Routed) -> Result<Self, Self::Rejection> {
+        let limit = state.app.config().body_limit_for(req.uri().path());
         Bytes::from_request(req, state)
             .await
             .map(|_| IgnoredBody)
@@ -187,21 +195,76 @@ where
     }
 }
 
-/// Path parameters: 400 if they do not parse (e.g. bad percent-encoding).
-#[derive(Debug)]
-pub struct PathParam<T>(pub T);
+/// The state every handler is called with: the service's state, and where
+/// the matched route's parameter (`{id}`), if it has one, lies in the
+/// request's path (see [`super::route`]). `State<AppState>` extracts the
+/// service's state from it.
+#[derive(Debug, Clone)]
+pub struct Routed {
+    /// The service's state.
+    pub app: AppState,
+    /// The byte range of the route's parameter in the path, as matched.
+    pub param: Option<(usize, usize)>,
+}
 
-impl<S, T> FromRequestParts<S> for PathParam<T>
-where
-    S: Send + Sync,
-    T: DeserializeOwned + Send,
-{
+impl FromRef<Routed> for AppState {
+    fn from_ref(routed: &Routed) -> AppState {
+        routed.app.clone()
+    }
+}
+
+/// The route's path parameter (`{id}`), percent-decoded: 400 if it is not
+/// UTF-8 once decoded.
+#[derive(Debug)]
+pub struct PathParam(pub String);
+
+impl FromRequestParts<Routed> for PathParam {
     type Rejection = ApiError;
 
-    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
-        axum::extract::Path::<T>::from_request_parts(parts, state)
-            .await
-            .map(|p| PathParam(p.0))
-            .map_err(|e| ApiError::BadQuery(e.body_text()))
+    async fn from_request_parts(
+        parts: &mut Parts,
+        state: &Routed,
+    ) -> Result<Self, Self::Rejection> {
+        let raw = state
+            .param
+            .and_then(|(start, end)| parts.uri.path().get(start..end))
+            .ok_or_else(|| ApiError::BadPath("this route has no path parameter".into()))?;
+        decode_segment(raw).map(PathParam)
+    }
+}
+
+/// A path segment, percent-decoded.
+fn decode_segment(raw: &str) -> Result<String, ApiError> {
+    if !raw.contains('%') {
+        return Ok(raw.to_string());
+    }
+    percent_encoding::percent_decode_str(raw)
+        .decode_utf8()
+        .map(|s| s.into_owned())
+        .map_err(|_| {
+            ApiError::BadPath(format!(
+                "the path segment {raw:?} is not UTF-8 once percent-decoded: send the id's UTF-8 bytes, percent-encoded"
+            ))
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Segments are percent-decoded; a decoding that is not UTF-8 is a 400
+    /// that shows the segment as sent.
+    #[test]
+    fn path_segments_are_percent_decoded() {
+        assert_eq!(decode_segment("fig5").ok().as_deref(), Some("fig5"));
+        assert_eq!(decode_segment("fig%35").ok().as_deref(), Some("fig5"));
+        assert_eq!(decode_segment("a%20b%C3%A9").ok().as_deref(), Some("a bé"));
+        assert_eq!(decode_segment("100%").ok().as_deref(), Some("100%"));
+        assert_eq!(
+            decode_segment("%FF").err(),
+            Some(ApiError::BadPath(
+                "the path segment \"%FF\" is not UTF-8 once percent-decoded: send the id's UTF-8 bytes, percent-encoded".into()
+            ))
+        );
     }
 }

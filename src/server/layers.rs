@@ -1,14 +1,15 @@
-//! The request pipeline: one service around the whole router, in place of a
-//! stack of middleware, each of which would box its service and its future
-//! and read the request again. Its future is a plain struct around the
-//! router's (no allocation), and the route a request is counted under is
-//! found by the pipeline's own matcher of the router's templates (see
-//! [`App::new`]), not by the router storing it in every request.
+//! The request pipeline: one service around every route's handlers, in
+//! place of a stack of middleware around a router, each of which would box
+//! its service and its future and read the request again. Its future is a
+//! plain struct around the handler's. The path is matched once (see
+//! [`App::new`] and [`super::route`]): that match gives both the route the
+//! request is counted under and the handler that answers it.
 //!
 //! For every request, in one future: the request id (`x-request-id`, the
 //! client's or a new one), a declared body above the route's limit (413 at
-//! once, the body then read and discarded up to a bound), the concurrency
-//! limit (503 and `Retry-After` at once when
+//! once, the body then read and discarded up to a bound), the route (404
+//! for a path of none, 405 with `Allow` for a method it does not answer),
+//! the concurrency limit (503 and `Retry-After` at once when
 //! [`Config::max_concurrent_requests`] are in flight; probes and documents
 //! bypass it), the timeout (503; the handler's future is dropped, which
 //! stops its work: see `cancel`), then on
@@ -19,14 +20,14 @@
 //! [`RouteTable`]: super::route_stats::RouteTable
 
 use super::error::{ApiError, ErrorKind};
+use super::extract::Routed;
 use super::metrics::UNMATCHED;
 use super::request_log::{self, Logged};
+use super::route::{HandlerFuture, Methods, Route};
 use super::state::AppState;
 use axum::extract::Request;
 use axum::http::{HeaderMap, HeaderName, HeaderValue, Method};
 use axum::response::{IntoResponse, Response};
-use axum::routing::future::RouteFuture;
-use axum::Router;
 use std::convert::Infallible;
 use std::future::Future;
 use std::hash::{BuildHasher, Hasher};
@@ -212,7 +213,7 @@ fn bypasses_limit(route: &str) -> bool {
     matches!(route, "/healthz" | "/readyz" | "/metrics" | "/openapi.json")
 }
 
-/// A route of the router as the pipeline counts it.
+/// A route as the pipeline counts and calls it.
 #[derive(Debug, Clone, Copy)]
 struct RouteInfo {
     /// Its index in the metrics' route table.
@@ -221,6 +222,15 @@ struct RouteInfo {
     limited: bool,
     /// Whether its name needs no escaping in the log line.
     plain: bool,
+    /// Its handlers (none for a path no route matches).
+    methods: Methods,
+}
+
+/// A path as matched: its route, and where the route's parameter lies in it.
+#[derive(Debug, Clone, Copy)]
+struct Matched {
+    info: RouteInfo,
+    param: Option<(usize, usize)>,
 }
 
 /// Paths a thread matched last, with their routes (see [`App::route_of`]).
@@ -235,13 +245,11 @@ struct CachedPath {
     app: u64,
     len: usize,
     path: [u8; CACHED_PATH_BYTES],
-    info: RouteInfo,
+    matched: Matched,
 }
 
-/// What every request's pipeline reads: the state, and the router's route
-/// templates in a matcher of their own (the one the router uses, `matchit`,
-/// with the same templates), so that a request's route is known without the
-/// router storing it in the request's extensions for every request.
+/// What every request's pipeline reads: the state, and the routes in their
+/// matcher (`matchit`, the one axum's router uses).
 #[derive(Debug)]
 struct Shared {
     state: AppState,
@@ -251,11 +259,10 @@ struct Shared {
     id: u64,
 }
 
-/// The service: the pipeline around the whole router (see the module's
-/// documentation). Cheap to clone: two reference counts.
+/// The service: the pipeline around every route's handlers (see the
+/// module's documentation). Cheap to clone: a reference count.
 #[derive(Clone)]
 pub struct App {
-    router: Router,
     shared: Arc<Shared>,
 }
 
@@ -266,44 +273,45 @@ impl std::fmt::Debug for App {
 }
 
 impl App {
-    /// `router` (whose routes are `templates`) in the pipeline of `state`'s
-    /// settings and counters.
-    pub fn new(router: Router, state: AppState, templates: &[&str]) -> App {
+    /// `routes` in the pipeline of `state`'s settings and counters. A
+    /// template that conflicts with an earlier one (a programming error:
+    /// the service's templates do not) is left out, its paths answered 404.
+    pub fn new(routes: &[Route], state: AppState) -> App {
         static APPS: AtomicU64 = AtomicU64::new(0);
         let table = state.metrics().routes();
         // Plain: the name the table logs under the index, checked once.
-        let info = |name: &str, limited: bool| {
+        let info = |name: &str, limited: bool, methods: Methods| {
             let index = table.index(name);
             RouteInfo {
                 index,
                 limited,
                 plain: request_log::plain(table.name(index)),
+                methods,
             }
         };
-        let unmatched = info(UNMATCHED, false);
-        let mut routes = matchit::Router::new();
-        for &template in templates {
-            let info = info(template, !bypasses_limit(template));
-            // The router took the same templates, so none conflicts; one that
-            // did would be counted as unmatched, never refused.
-            let _ = routes.insert(template, info);
+        let unmatched = info(UNMATCHED, false, Methods::default());
+        let mut matcher = matchit::Router::new();
+        for route in routes {
+            let template = route.template;
+            let info = info(template, !bypasses_limit(template), route.methods);
+            let _ = matcher.insert(template, info);
         }
         App {
-            router,
             shared: Arc::new(Shared {
                 state,
-                routes,
+                routes: matcher,
                 unmatched,
                 id: APPS.fetch_add(1, Ordering::Relaxed),
             }),
         }
     }
 
-    /// The route of `path`, as the router matches it. The last few paths a
-    /// thread matched are kept with their routes: most requests go to a
-    /// few paths, and comparing a path costs less than matching it again
-    /// (a route with a parameter costs a few hundred instructions to match).
-    fn route_of(&self, path: &str) -> RouteInfo {
+    /// The route of `path`, and where its parameter lies in it. The last
+    /// few paths a thread matched are kept with their matches: most
+    /// requests go to a few paths, and comparing a path costs less than
+    /// matching it again (a route with a parameter costs a few hundred
+    /// instructions to match).
+    fn route_of(&self, path: &str) -> Matched {
         thread_local! {
             static PATHS: std::cell::RefCell<([Option<CachedPath>; CACHED_PATHS], usize)> =
                 const { std::cell::RefCell::new(([None; CACHED_PATHS], 0)) };
@@ -314,16 +322,28 @@ impl App {
         if cacheable {
             let hit = PATHS.with_borrow(|(paths, _)| {
                 paths.iter().flatten().find_map(|c| {
-                    (c.app == shared.id && c.path.get(..c.len) == Some(bytes)).then_some(c.info)
+                    (c.app == shared.id && c.path.get(..c.len) == Some(bytes)).then_some(c.matched)
                 })
             });
-            if let Some(info) = hit {
-                return info;
+            if let Some(matched) = hit {
+                return matched;
             }
         }
-        let info = match shared.routes.at(path) {
-            Ok(m) => *m.value,
-            Err(_) => shared.unmatched,
+        let matched = match shared.routes.at(path) {
+            Ok(m) => Matched {
+                info: *m.value,
+                // The place of the one parameter (the service's templates
+                // have at most one), found from where its text lies.
+                param: m.params.iter().next().and_then(|(_, value)| {
+                    let start = (value.as_ptr() as usize).checked_sub(path.as_ptr() as usize)?;
+                    let end = start + value.len();
+                    (path.get(start..end) == Some(value)).then_some((start, end))
+                }),
+            },
+            Err(_) => Matched {
+                info: shared.unmatched,
+                param: None,
+            },
         };
         if cacheable {
             PATHS.with_borrow_mut(|(paths, next)| {
@@ -331,14 +351,14 @@ impl App {
                     app: shared.id,
                     len: bytes.len(),
                     path: [0; CACHED_PATH_BYTES],
-                    info,
+                    matched,
                 };
                 entry.path[..bytes.len()].copy_from_slice(bytes);
                 paths[*next % CACHED_PATHS] = Some(entry);
                 *next = (*next + 1) % CACHED_PATHS;
             });
         }
-        info
+        matched
     }
 }
 
@@ -347,13 +367,13 @@ impl Service<Request> for App {
     type Error = Infallible;
     type Future = Answer;
 
-    fn poll_ready(&mut self, cx: &mut Context<'_>) -> Poll<Result<(), Infallible>> {
-        <Router as Service<Request>>::poll_ready(&mut self.router, cx)
+    fn poll_ready(&mut self, _: &mut Context<'_>) -> Poll<Result<(), Infallible>> {
+        Poll::Ready(Ok(()))
     }
 
     fn call(&mut self, req: Request) -> Answer {
         let start = Instant::now();
-        let route = self.route_of(req.uri().path());
+        let Matched { info: route, param } = self.route_of(req.uri().path());
         let shared = &self.shared;
         let config = shared.state.config();
         let heads = Heads::of(req.headers());
@@ -383,14 +403,31 @@ impl Service<Request> for App {
             let limit = config.body_limit_for(req.uri().path());
             tokio::spawn(discard(req.into_body()));
             Stage::Now(Some(ApiError::PayloadTooLarge(limit).into_response()))
-        } else if route.limited && !shared.state.permits().take() {
-            Stage::Now(Some(ApiError::Overloaded.into_response()))
-        } else {
-            ctx.permit = route.limited;
-            Stage::Running {
-                work: self.router.call(req),
-                timer: None,
+        } else if let Some(endpoint) = route.methods.of(&ctx.method) {
+            if route.limited && !shared.state.permits().take() {
+                Stage::Now(Some(ApiError::Overloaded.into_response()))
+            } else {
+                ctx.permit = route.limited;
+                let state = Routed {
+                    app: shared.state.clone(),
+                    param,
+                };
+                Stage::Running {
+                    work: endpoint(req, state),
+                    timer: None,
+                }
             }
+        } else if route.index == shared.unmatched.index {
+            Stage::Now(Some(
+                ApiError::NoRoute(req.uri().path().to_string()).into_response(),
+            ))
+        } else {
+            let mut resp = ApiError::MethodNotAllowed(ctx.method.to_string()).into_response();
+            resp.headers_mut().insert(
+                axum::http::header::ALLOW,
+                HeaderValue::from_static(route.methods.allow()),
+            );
+            Stage::Now(Some(resp))
         };
         Answer {
             stage,
@@ -399,9 +436,23 @@ impl Service<Request> for App {
     }
 }
 
-/// The response future of [`App`]: the router's future, its timeout, and on
-/// the way out [`Ctx::finish`]. A plain struct, not a boxed `async` block:
-/// no allocation per request.
+/// The answer to a `HEAD`: the `GET` handler's, its body dropped and its
+/// length kept in `Content-Length`.
+fn head_only(resp: &mut Response) {
+    use axum::body::HttpBody as _;
+    use axum::http::header::CONTENT_LENGTH;
+    if !resp.headers().contains_key(CONTENT_LENGTH) {
+        if let Some(length) = resp.body().size_hint().exact() {
+            resp.headers_mut()
+                .insert(CONTENT_LENGTH, HeaderValue::from(length));
+        }
+    }
+    *resp.body_mut() = axum::body::Body::empty();
+}
+
+/// The response future of [`App`]: the handler's future, its timeout, and
+/// on the way out [`Ctx::finish`]. A plain struct around the handler's
+/// future, not another boxed `async` block.
 pub struct Answer {
     stage: Stage,
     /// `None` once answered.
@@ -409,12 +460,13 @@ pub struct Answer {
 }
 
 enum Stage {
-    /// Answered without the router (a preflight, a refused body or load).
+    /// Answered without a handler (a preflight, a refused body or load, no
+    /// route or no handler of the method).
     Now(Option<Response>),
-    /// The router's future, and the timer of its deadline once it has had
+    /// The handler's future, and the timer of its deadline once it has had
     /// to wait.
     Running {
-        work: RouteFuture<Infallible>,
+        work: HandlerFuture,
         timer: Option<Pin<Box<tokio::time::Sleep>>>,
     },
 }
@@ -454,9 +506,8 @@ impl Future for Answer {
             Stage::Now(resp) => resp
                 .take()
                 .unwrap_or_else(|| ApiError::MethodNotAllowed("OPTIONS".into()).into_response()),
-            Stage::Running { work, timer } => match Pin::new(work).poll(cx) {
-                Poll::Ready(Ok(resp)) => resp,
-                Poll::Ready(Err(never)) => match never {},
+            Stage::Running { work, timer } => match work.as_mut().poll(cx) {
+                Poll::Ready(resp) => resp,
                 // Most requests are answered on their first poll; only those
                 // that wait make an entry in the runtime's timer wheel (an
                 // insertion and a removal under its lock). The deadline is
@@ -491,6 +542,9 @@ impl Ctx {
     fn finish(mut self, mut resp: Response) -> Response {
         if std::mem::take(&mut self.permit) {
             self.shared.state.permits().give_back();
+        }
+        if self.method == Method::HEAD {
+            head_only(&mut resp);
         }
         let status = resp.status().as_u16();
         let error = resp.extensions().get::<ErrorKind>().map(|e| e.0);
@@ -591,7 +645,14 @@ mod tests {
     fn cached_routes_are_the_matchers() {
         let state = AppState::new(vec![], super::super::Config::default());
         let app = super::super::app(state.clone());
-        let other = App::new(Router::new(), state, &["/v1/libraries/{id}/decide"]);
+        let other = App::new(
+            &[
+                Route::new("/v1/libraries/{id}/decide").post(crate::server::route::endpoint!(
+                    crate::server::routes::decide::decide
+                )),
+            ],
+            state,
+        );
         let name =
             |a: &App, r: RouteInfo| a.shared.state.metrics().routes().name(r.index).to_string();
         for path in [
@@ -606,11 +667,11 @@ mod tests {
             "/v1/libraries/a-very-long-library-name-past-the-cache-of-paths/decide",
         ] {
             for a in [&app, &other, &app, &other] {
-                let want = match a.shared.routes.at(path) {
-                    Ok(m) => *m.value,
-                    Err(_) => a.shared.unmatched,
+                let (want, want_param) = match a.shared.routes.at(path) {
+                    Ok(m) => (*m.value, m.params.get("id")),
+                    Err(_) => (a.shared.unmatched, None),
                 };
-                let got = a.route_of(path);
+                let Matched { info: got, param } = a.route_of(path);
                 assert_eq!(
                     (got.index, got.limited),
                     (want.index, want.limited),
@@ -618,15 +679,29 @@ mod tests {
                 );
                 assert!(got.plain);
                 assert_eq!(name(a, got), name(a, want));
+                assert_eq!(
+                    param.and_then(|(s, e)| path.get(s..e)),
+                    want_param,
+                    "{path}"
+                );
             }
         }
+        let param = |path: &str| {
+            app.route_of(path)
+                .param
+                .and_then(|(s, e)| path.get(s..e).map(str::to_string))
+        };
+        assert_eq!(param("/v1/libraries/fig5/decide").as_deref(), Some("fig5"));
+        assert_eq!(param("/v1/episodes/e%20f/step").as_deref(), Some("e%20f"));
+        assert_eq!(param("/healthz"), None);
+        let name_of = |a: &App, path: &str| name(a, a.route_of(path).info);
         assert_eq!(
-            name(&app, app.route_of("/v1/libraries/x/decide")),
+            name_of(&app, "/v1/libraries/x/decide"),
             "/v1/libraries/{id}/decide"
         );
-        assert_eq!(name(&app, app.route_of("/healthz")), "/healthz");
-        assert_eq!(name(&other, other.route_of("/healthz")), UNMATCHED);
-        assert!(app.route_of("/v1/decide").limited);
-        assert!(!app.route_of("/metrics").limited);
+        assert_eq!(name_of(&app, "/healthz"), "/healthz");
+        assert_eq!(name_of(&other, "/healthz"), UNMATCHED);
+        assert!(app.route_of("/v1/decide").info.limited);
+        assert!(!app.route_of("/metrics").info.limited);
     }
 }

@@ -60,6 +60,7 @@ mod observations;
 mod permits;
 mod registry;
 mod request_log;
+mod route;
 mod route_stats;
 mod routes;
 mod shape;

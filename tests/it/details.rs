@@ -143,6 +143,20 @@ const CASES: &[Case] = &[
         404,
         "no live episode \"nope\": it ended, was deleted, or timed out; start one with POST /v1/libraries/{id}/episodes",
     ),
+    (
+        "GET",
+        "/v1/libraries/%C3%28/timeline?state=0,0&policy=A",
+        None,
+        400,
+        "the path segment \"%C3%28\" is not UTF-8 once percent-decoded: send the id's UTF-8 bytes, percent-encoded",
+    ),
+    (
+        "GET",
+        "/v1/libraries/d%65m%6F/timeline?state=0,0&policy=zz",
+        None,
+        422,
+        "policy: unknown policy \"zz\"",
+    ),
 ];
 
 /// Every case of [`CASES`] answers its status and exact detail.

@@ -934,6 +934,59 @@ async fn routing_errors_are_problems() {
     app.get("/admin/reload").await.problem(405);
 }
 
+/// A 405 names the methods the route answers in `Allow`; `HEAD` is answered
+/// as `GET` without the body, its length kept; a percent-encoded id is
+/// decoded, and one that is not UTF-8 once decoded is a 400 that says so.
+#[tokio::test]
+async fn methods_head_and_encoded_ids() {
+    let app = spawn_app().await;
+    let r = app.get("/v1/libraries/demo/decide").await;
+    r.problem(405);
+    assert_eq!(r.header("allow").as_deref(), Some("POST"));
+    let r = app.delete("/v1/libraries/demo/timeline").await;
+    r.problem(405);
+    assert_eq!(r.header("allow").as_deref(), Some("GET, HEAD, POST"));
+    let r = app.post("/healthz", &json!({})).await;
+    r.problem(405);
+    assert_eq!(r.header("allow").as_deref(), Some("GET, HEAD"));
+    let r = app.get("/v2/nothing").await;
+    r.problem(404);
+    assert_eq!(r.header("allow"), None);
+
+    let get = app.get("/v1/libraries/demo").await;
+    assert_eq!(get.status, 200);
+    let head = app
+        .client
+        .head(format!("{}/v1/libraries/demo", app.base))
+        .send()
+        .await
+        .expect("HEAD");
+    assert_eq!(head.status(), 200);
+    assert_eq!(
+        head.headers()
+            .get("content-length")
+            .and_then(|v| v.to_str().ok()),
+        Some(get.text.len().to_string().as_str())
+    );
+    assert_eq!(head.text().await.expect("a body"), "");
+
+    let encoded = app.get("/v1/libraries/d%65mo").await;
+    assert_eq!(encoded.status, 200);
+    assert_eq!(encoded.json(), get.json());
+    let p = app
+        .post("/v1/libraries/%FF/decide", &json!({"state": "0,0"}))
+        .await
+        .problem(400);
+    assert_eq!(
+        p["type"].as_str().map(|t| t.ends_with("bad-query")),
+        Some(true)
+    );
+    assert_eq!(
+        p["detail"],
+        "the path segment \"%FF\" is not UTF-8 once percent-decoded: send the id's UTF-8 bytes, percent-encoded"
+    );
+}
+
 // ---- admin ----
 
 /// Reload needs the bearer token: 401 without it or with a wrong one.

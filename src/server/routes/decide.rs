@@ -16,7 +16,7 @@ use axum::response::Response;
 /// `POST /v1/libraries/{id}/decide` (an observation on a model library).
 pub async fn decide(
     State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
+    PathParam(id): PathParam,
     JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
     if let Some(model) = state.model(&id)? {
@@ -42,7 +42,7 @@ pub async fn decide(
 /// timeout fired or its client went away).
 pub async fn batch(
     State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
+    PathParam(id): PathParam,
     JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
     if let Some(model) = state.model(&id)? {

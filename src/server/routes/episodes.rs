@@ -45,7 +45,7 @@ fn episode_body(episode: &str, t: u64, loaded: &LoadedLibrary, s: usize, d: &Dec
 /// `POST /v1/libraries/{id}/episodes` → 201 (an observation on a model library).
 pub async fn start(
     State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
+    PathParam(id): PathParam,
     JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
     if let Some(model) = state.model(&id)? {
@@ -84,7 +84,7 @@ pub async fn start(
 /// `POST /v1/episodes/{id}/step` (an observation for an episode on a model library).
 pub async fn step(
     State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
+    PathParam(id): PathParam,
     JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
     let episodes = state.episodes();
@@ -117,7 +117,7 @@ pub async fn step(
 /// `DELETE /v1/episodes/{id}` → 204.
 pub async fn end(
     State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
+    PathParam(id): PathParam,
 ) -> Result<StatusCode, ApiError> {
     if state.episodes().remove(&id) {
         Ok(StatusCode::NO_CONTENT)

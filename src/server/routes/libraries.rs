@@ -141,7 +141,7 @@ pub async fn list(State(state): State<AppState>) -> Result<Response, ApiError> {
 /// `GET /v1/libraries/{id}`.
 pub async fn get(
     State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
+    PathParam(id): PathParam,
 ) -> Result<Response, ApiError> {
     if let Some(model) = state.model(&id)? {
         return Ok(Json(model_summary(&model)).into_response());
@@ -155,7 +155,7 @@ pub async fn get(
 /// `GET` form, at a state).
 pub async fn timeline_at_observation(
     State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
+    PathParam(id): PathParam,
     JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
     match state.model(&id)? {
@@ -211,7 +211,7 @@ enum Taus {
 /// `GET /v1/libraries/{id}/timeline?state=S&policy=P&k=K&points=N`.
 pub async fn timeline(
     State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
+    PathParam(id): PathParam,
     QueryParams(q): QueryParams<TimelineQuery>,
 ) -> Result<Response, ApiError> {
     if state.model(&id)?.is_some() {
@@ -288,7 +288,7 @@ pub async fn timeline(
 /// without a model.
 pub async fn model(
     State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
+    PathParam(id): PathParam,
 ) -> Result<Response, ApiError> {
     let loaded = state.library(&id)?;
     match loaded.lib().model() {

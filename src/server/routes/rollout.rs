@@ -63,7 +63,7 @@ fn default_steps(discount: &Discount, horizon: usize) -> u64 {
 /// `POST /v1/libraries/{id}/rollout`.
 pub async fn rollout(
     State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
+    PathParam(id): PathParam,
     JsonBytes(bytes): JsonBytes,
 ) -> Result<Response, ApiError> {
     if state.model(&id)?.is_some() {

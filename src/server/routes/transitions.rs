@@ -10,7 +10,7 @@ use crate::server::decision::json_response;
 use crate::server::error::ApiError;
 use crate::server::extract::{JsonBytes, PathParam};
 use crate::server::state::AppState;
-use axum::extract::{FromRequest, Request, State};
+use axum::extract::{Request, State};
 use axum::http::HeaderMap;
 use axum::response::Response;
 
@@ -45,7 +45,7 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
 /// the batch, and only a batch that is wholly valid is appended.
 pub async fn transitions(
     State(state): State<AppState>,
-    PathParam(id): PathParam<String>,
+    PathParam(id): PathParam,
     req: Request,
 ) -> Result<Response, ApiError> {
     let path = format!("/v1/libraries/{id}/transitions");
@@ -74,7 +74,7 @@ pub async fn transitions(
             ));
         }
     };
-    let JsonBytes(bytes) = JsonBytes::from_request(req, &state).await?;
+    let JsonBytes(bytes) = JsonBytes::read(req, &state).await?;
     let limits = learning.settings().limits;
     let transitions =
         parse_batch(&bytes, learner.base().library(), &limits).map_err(|e| match e {
