@@ -1018,6 +1018,10 @@ components:
       headers:
         x-request-id:
           $ref: '#/components/headers/RequestId'
+        Allow:
+          description: The methods the path takes (`GET, HEAD`, `POST`, `GET, HEAD, POST`, `DELETE`).
+          schema:
+            type: string
       content:
         application/problem+json:
           schema:
