@@ -5,7 +5,7 @@
 //! values are [`weights`] of horizon and window specs, impulse responses are
 //! [`impulse_response`], Fig. 5 runs Algorithm 1 on the reference library
 //! (`policies/fig5.json`) through [`Library::weights`] and
-//! [`Library::decide`], and Fig. S1 inverts Laplace samples with the
+//! [`decide`], and Fig. S1 inverts Laplace samples with the
 //! library's own [`Inverter`] and [`online_post_timeline`].
 
 pub mod plot;

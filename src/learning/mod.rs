@@ -12,9 +12,9 @@
 //! - [`transition`]: a batch read and checked against a library; records.
 //! - [`counts`], [`td`], [`estimate`]: the estimators, pure (also what
 //!   `fechner learn` runs).
-//! - [`log`]: the log (embedded redb; NATS JetStream with the `nats` feature).
-//! - [`snapshot`]: snapshot files.
-//! - [`runtime`]: the applier and the publisher of one library.
+//! - `log`: the log (embedded redb; NATS JetStream with the `nats` feature).
+//! - `snapshot`: snapshot files.
+//! - `runtime`: the applier and the publisher of one library.
 //! - [`Learning`]: every learning library of a server, started from its log.
 
 pub(crate) mod bytes;

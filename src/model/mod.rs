@@ -6,7 +6,7 @@
 //! `NAME.onnx`. The manifest names the network's input and outputs, the
 //! rows (policies or actions), the γ grid of the heads and their precision;
 //! the network is checked and optimised once at load with a symbolic batch
-//! dimension ([`network`], tract), and refused, with the manifest's name and
+//! dimension (`network`, tract), and refused, with the manifest's name and
 //! the problem, where its shapes do not match the manifest or it gives
 //! non-finite outputs on a probe input. Answers come from the network's
 //! heads for an observation through the grid's inversion
