@@ -558,7 +558,7 @@ const TARGET_CACHE_ENTRIES: usize = 512;
 /// They depend on (H, k) alone, not on the grid, and are what a new grid's
 /// `max_k` spends most of its time on (Poisson tails at every node), so
 /// they are computed once per (H, k) and kept (at most
-/// `TARGET_CACHE_ENTRIES`, 512 pairs; the cache is emptied when full).
+/// 512 pairs, `TARGET_CACHE_ENTRIES`; the cache is emptied when full).
 pub fn horizon_targets(horizon: usize, k: u32) -> std::sync::Arc<Vec<Vec<f64>>> {
     use std::collections::HashMap;
     use std::sync::{Arc, Mutex};
