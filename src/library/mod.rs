@@ -627,6 +627,27 @@ impl Library {
         }
     }
 
+    /// What to say after an unknown policy's name: the library's policies
+    /// (the first 12 of them, and how many more).
+    pub fn policy_hint(&self) -> String {
+        const SHOWN: usize = 12;
+        let names: Vec<&str> = self
+            .policies
+            .iter()
+            .take(SHOWN)
+            .map(|p| p.name.as_str())
+            .collect();
+        match self.policies.len() {
+            0 => "this library has no policies".to_string(),
+            n if n > SHOWN => format!(
+                "accepted: {}, and {} more (GET /v1/libraries/{{id}} lists them)",
+                names.join(", "),
+                n - SHOWN
+            ),
+            _ => format!("accepted: {}", names.join(", ")),
+        }
+    }
+
     /// Resolves a request's `state`: a JSON string is a label, a JSON number a
     /// state index.
     ///

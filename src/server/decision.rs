@@ -150,7 +150,10 @@ pub fn resolve_subset(
     let mut idx = Vec::with_capacity(names.len());
     for (i, name) in names.iter().enumerate() {
         let p = lib.policy_by_name(name).ok_or_else(|| {
-            ApiError::invalid(format!("policies[{i}]"), format!("unknown policy {name:?}"))
+            ApiError::invalid(
+                format!("policies[{i}]"),
+                format!("unknown policy {name:?}; {}", lib.policy_hint()),
+            )
         })?;
         if idx.contains(&p) {
             return Err(ApiError::invalid(

@@ -155,7 +155,14 @@ const CASES: &[Case] = &[
         "/v1/libraries/d%65m%6F/timeline?state=0,0&policy=zz",
         None,
         422,
-        "policy: unknown policy \"zz\"",
+        "policy: unknown policy \"zz\"; accepted: A, B",
+    ),
+    (
+        "POST",
+        DECIDE,
+        Some(r#"{"state": "0,0", "discount": {"kind": "horizon", "steps": 4}, "policies": ["B", "C"]}"#),
+        422,
+        "policies[1]: unknown policy \"C\"; accepted: A, B",
     ),
 ];
 

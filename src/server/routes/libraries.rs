@@ -228,9 +228,12 @@ pub async fn timeline(
             format!("unknown state {:?}: {}", q.state, lib.state_hint()),
         )
     })?;
-    let p = lib
-        .policy_by_name(&q.policy)
-        .ok_or_else(|| ApiError::invalid("policy", format!("unknown policy {:?}", q.policy)))?;
+    let p = lib.policy_by_name(&q.policy).ok_or_else(|| {
+        ApiError::invalid(
+            "policy",
+            format!("unknown policy {:?}; {}", q.policy, lib.policy_hint()),
+        )
+    })?;
     let k = match &q.k {
         None => lib.default_k(),
         Some(text) => Order::parse(text).map_err(|e| ApiError::invalid("k", e.message))?,
