@@ -5,6 +5,7 @@
 
 use crate::maths::policy::Action;
 use tract_onnx::prelude::*;
+use tract_onnx::tract_core::ops::change_axes::AxisOp;
 
 /// What a policy-heads network's `actions` output holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -187,7 +188,8 @@ impl Network {
                 }
             }
         };
-        let plan = typed
+        let plan = without_trailing_reshapes(typed)
+            .map_err(|e| format!("the network cannot be planned: {e:#}"))?
             .into_runnable()
             .map_err(|e| format!("the network cannot be planned: {e:#}"))?;
         let reusable = plan
@@ -307,10 +309,89 @@ impl Network {
     }
 }
 
+/// The model with each output that a reshape makes (an axis added or
+/// removed, or a reshape: none of them moves a number) taken from before the
+/// reshape. The outputs are read as their numbers in row-major order, which
+/// a reshape does not change, and the reshape, with its shape arithmetic on
+/// the symbolic batch, is then not run on every request. The shapes were
+/// checked against the manifest before (see [`Network::load`]), and the
+/// number of values is checked on every run.
+fn without_trailing_reshapes(model: TypedModel) -> TractResult<TypedModel> {
+    let sources = model.input_outlets()?.to_vec();
+    let mut outputs = model.output_outlets()?.to_vec();
+    for outlet in &mut outputs {
+        loop {
+            let node = model.node(outlet.node);
+            let moves_nothing = matches!(
+                node.op_as::<AxisOp>(),
+                Some(AxisOp::Add(_) | AxisOp::Rm(_) | AxisOp::Reshape(..))
+            );
+            match node.inputs.as_slice() {
+                [input] if moves_nothing && !sources.contains(input) => *outlet = *input,
+                _ => break,
+            }
+        }
+    }
+    model.with_output_outlets(&outputs)
+}
+
 /// A tensor's numbers in row-major order: a slice of its storage (a tensor
 /// is contiguous), not an iteration over a view of any rank.
 fn plain<D: Datum>(t: &Tensor) -> Result<&[D], String> {
     t.try_as_plain_ram()
         .and_then(|view| view.as_slice::<D>())
         .map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tract_onnx::tract_core::ops::math::neg;
+
+    /// A net `x → −x → reshape [N, 6] to [N, 2, 3] → add an axis`.
+    fn reshaped() -> TractResult<TypedModel> {
+        let mut model = TypedModel::default();
+        let n = model.sym("N");
+        let x = model.add_source("x", f32::fact([TDim::from(n.clone()), 6.to_dim()]))?;
+        let y = model.wire_node("neg", neg(), &[x])?;
+        let z = model.wire_node(
+            "reshape",
+            AxisOp::Reshape(1, tvec![6.to_dim()], tvec![2.to_dim(), 3.to_dim()]),
+            &y,
+        )?;
+        let w = model.wire_node("add", AxisOp::Add(3), &z)?;
+        model.with_output_outlets(&w)
+    }
+
+    /// The outputs are taken from before the reshapes (to the node before
+    /// them, not past it), and give the same numbers in the same order.
+    #[test]
+    fn trailing_reshapes_are_not_run_and_change_no_number() -> TractResult<()> {
+        let model = reshaped()?;
+        let peeled = without_trailing_reshapes(model.clone())?;
+        let out = peeled.output_outlets()?[0];
+        assert_eq!(peeled.node(out.node).name, "neg");
+        let input: Vec<f32> = (0..12).map(|i| i as f32 * 0.5 - 2.0).collect();
+        let run = |m: TypedModel| -> TractResult<Vec<f32>> {
+            let x = Tensor::from_shape(&[2, 6], &input)?;
+            let out = m.into_runnable()?.run(tvec!(x.into_tvalue()))?;
+            Ok(plain::<f32>(&out[0])
+                .map(<[f32]>::to_vec)
+                .unwrap_or_default())
+        };
+        let (want, got) = (run(model)?, run(peeled)?);
+        assert_eq!(want.len(), 12);
+        assert_eq!(
+            want.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            got.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        // A transpose moves numbers: it stays.
+        let mut moved = reshaped()?;
+        let z = moved.output_outlets()?[0];
+        let t = moved.wire_node("move", AxisOp::Move(1, 2), &[z])?;
+        let kept = without_trailing_reshapes(moved.with_output_outlets(&t)?)?;
+        let out = kept.output_outlets()?[0];
+        assert_eq!(kept.node(out.node).name, "move");
+        Ok(())
+    }
 }

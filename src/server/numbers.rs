@@ -9,6 +9,7 @@ use super::error::ApiError;
 
 /// A position in JSON text.
 struct Cursor<'a> {
+    src: &'a str,
     text: &'a [u8],
     at: usize,
 }
@@ -16,6 +17,7 @@ struct Cursor<'a> {
 impl<'a> Cursor<'a> {
     fn new(text: &'a str) -> Self {
         Cursor {
+            src: text,
             text: text.as_bytes(),
             at: 0,
         }
@@ -63,7 +65,8 @@ impl<'a> Cursor<'a> {
         while let Some(b'-' | b'+' | b'.' | b'e' | b'E' | b'0'..=b'9') = self.text.get(self.at) {
             self.at += 1;
         }
-        let token = std::str::from_utf8(&self.text[start..self.at]).ok()?;
+        // ASCII bytes only, so a slice of the text (no UTF-8 check).
+        let token = self.src.get(start..self.at)?;
         token.parse::<f64>().ok().map(|x| (x, token))
     }
 }
@@ -182,6 +185,7 @@ pub fn read_observation(
     out: &mut Vec<f32>,
 ) -> Result<(), ApiError> {
     scratch.clear();
+    scratch.reserve(d);
     let n = read_vector(text, path, scratch)?;
     if n != d {
         return Err(ApiError::invalid(
@@ -189,6 +193,7 @@ pub fn read_observation(
             format!("has {n} numbers, expected {d} (the library's observation_size)"),
         ));
     }
+    out.reserve(d);
     for (i, &x) in scratch.iter().enumerate() {
         // Rounding to the nearest f32 is the conversion; overflow is refused.
         #[allow(clippy::cast_possible_truncation)]
