@@ -581,3 +581,60 @@ async fn bad_manifests_are_refused() {
     );
     assert_eq!(app.get("/v1/libraries/mlp").await.status, 200);
 }
+
+/// A lone decide's body is read in one pass when it is plain (an
+/// observation of numbers and no `state`), and through the field-by-field
+/// reader otherwise (here: `"state": null`, which that reader takes as
+/// absent). Both read the numbers alike, to the decision's last digit:
+/// integers, exponents, negative zero, numbers rounded on their way to f32.
+/// Their errors are the field-by-field reader's.
+#[tokio::test]
+async fn plain_and_detailed_observation_bodies_decide_alike() {
+    let app = spawn_models().await;
+    let observations = [
+        "[0.1, -0.2, 0.3, 0.05, -0.4, 0.25, 0.0, 0.6]",
+        "[1, -2, 3, 0, -0, 7, 100, -100]",
+        "[1e-7, -2.5E+1, 3.0e0, 1e-45, -1.17549435e-38, 0.333333333333333333333, 2, 1E2]",
+        "[0.30000000000000004, 1.0000001, 16777217, -0.0, 5e-324, 1e-300, 3.4028234e38, -1]",
+    ];
+    for obs in observations {
+        let plain = format!(
+            r#"{{"observation": {obs}, "discount": {{"kind": "horizon", "steps": 20}}, "id": "x"}}"#
+        );
+        let detailed = format!(
+            r#"{{"state": null, "observation": {obs}, "discount": {{"kind": "horizon", "steps": 20}}, "id": "x"}}"#
+        );
+        let (a, b) = (
+            app.post_text("/v1/libraries/mlp/decide", &plain).await,
+            app.post_text("/v1/libraries/mlp/decide", &detailed).await,
+        );
+        assert_eq!(a.status, 200, "{obs}: {}", a.text);
+        assert_eq!(a.text, b.text, "{obs}");
+    }
+    for (obs, detail) in [
+        (
+            "[1, 2]",
+            "observation: has 2 numbers, expected 8 (the library's observation_size)",
+        ),
+        (
+            "[1, 2, 3, 4, 5, 6, 7, 1e39]",
+            "observation[7]: 1e39 is beyond the range of f32, the network's input type",
+        ),
+        (
+            "[1, 2, 3, 4, 5, 6, 7, 1e999]",
+            "observation[7]: must be a finite number, got 1e999",
+        ),
+        (
+            "[1, 2, 3, \"4\", 5, 6, 7, 8]",
+            "observation[3]: must be a number, got a string",
+        ),
+    ] {
+        let body =
+            format!(r#"{{"observation": {obs}, "discount": {{"kind": "horizon", "steps": 20}}}}"#);
+        let p = app
+            .post_text("/v1/libraries/mlp/decide", &body)
+            .await
+            .problem(422);
+        assert_eq!(p["detail"], detail, "{obs}");
+    }
+}
