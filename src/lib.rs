@@ -39,3 +39,4 @@ pub mod maths;
 pub mod model;
 pub mod offline;
 pub mod server;
+mod shard;

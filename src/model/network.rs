@@ -18,9 +18,9 @@ pub enum ActionsOutput {
     Scores(usize),
 }
 
-/// Most idle run states a network keeps (one per thread that ran it at
-/// once is what is ever needed).
-const MAX_IDLE_STATES: usize = 16;
+/// Most idle run states a network keeps in each shard (one per thread that
+/// ran it at once is what is ever needed).
+const MAX_IDLE_STATES: usize = 4;
 
 /// A checked, optimised network.
 pub struct Network {
@@ -28,7 +28,10 @@ pub struct Network {
     /// Run states of the plan kept between runs: a state holds what every
     /// node needs to run (its slots, the constants, the matrix products'
     /// scratch space), which a fresh one allocates again on every request.
-    idle: std::sync::Mutex<Vec<TypedSimpleState>>,
+    /// Kept by the thread that ran them (see [`crate::shard`]): a worker
+    /// takes back its own states, uncontended, and their buffers stay with
+    /// the thread (and the allocator's arena) they were made on.
+    idle: [std::sync::Mutex<Vec<TypedSimpleState>>; crate::shard::SHARDS],
     /// Whether a state may be kept: only where no node keeps a state of its
     /// own across runs (a recurrent or streaming op would carry one
     /// request's inputs into the next).
@@ -197,7 +200,7 @@ impl Network {
             .is_ok_and(|state| state.op_states.iter().all(Option::is_none));
         let network = Network {
             plan,
-            idle: std::sync::Mutex::new(Vec::new()),
+            idle: Default::default(),
             reusable,
             d,
             p,
@@ -233,7 +236,7 @@ impl Network {
         if !self.reusable {
             return;
         }
-        if let Ok(mut idle) = self.idle.lock() {
+        if let Ok(mut idle) = self.idle[crate::shard::slot()].lock() {
             if idle.len() < MAX_IDLE_STATES {
                 idle.push(state);
             }
@@ -253,7 +256,10 @@ impl Network {
             ));
         }
         let input = Tensor::from_shape(&[n, self.d], observations).map_err(|e| e.to_string())?;
-        let kept = self.idle.lock().ok().and_then(|mut idle| idle.pop());
+        let kept = self.idle[crate::shard::slot()]
+            .lock()
+            .ok()
+            .and_then(|mut idle| idle.pop());
         let mut state = match kept {
             Some(state) => state,
             None => self.plan.spawn().map_err(|e| format!("{e:#}"))?,

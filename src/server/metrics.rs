@@ -3,7 +3,7 @@
 
 use super::cache::WeightCache;
 use super::route_stats::{Histogram, RouteTable, LATENCY_BUCKETS};
-use super::shard::{self, SHARDS};
+use crate::shard::{self, SHARDS};
 use dashmap::DashMap;
 use std::fmt::Write as _;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -49,7 +49,7 @@ struct ReloadCounters {
 
 /// Decisions counted per policy of one library, plus those where no policy
 /// acted. Kept in [`SHARDS`] rows, one per writing thread (see
-/// [`super::shard`]), summed when read: two worker threads deciding on the
+/// [`crate::shard`]), summed when read: two worker threads deciding on the
 /// same library do not write the same cache line.
 #[derive(Debug)]
 pub struct DecisionCounters {

@@ -64,7 +64,6 @@ mod route;
 mod route_stats;
 mod routes;
 mod shape;
-mod shard;
 mod startup;
 mod state;
 

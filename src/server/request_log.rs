@@ -46,8 +46,8 @@ pub const FLUSH_BYTES: usize = 32 << 10;
 pub const BUFFER_BYTES: usize = 4 << 20;
 
 /// Buffers of request lines: a writing thread keeps to one (see
-/// [`super::shard::slot`]).
-pub const SHARDS: usize = super::shard::SHARDS;
+/// [`crate::shard::slot`]).
+pub const SHARDS: usize = crate::shard::SHARDS;
 
 /// How lines are laid out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -164,7 +164,7 @@ impl Sink {
     /// newline, at most `bound` bytes), to the writing thread's buffer, in
     /// place; drops and counts it when that buffer is full.
     fn push_with(&self, bound: usize, write: impl FnOnce(&mut Vec<u8>)) {
-        let shard = &self.0.shards[super::shard::slot()];
+        let shard = &self.0.shards[crate::shard::slot()];
         let mut p = lock(&shard.0);
         let before = p.buf.len();
         if before + bound > self.0.limit {
@@ -182,7 +182,7 @@ impl Sink {
     /// Appends one request line (ending in a newline) to the writing
     /// thread's buffer; drops and counts it when that buffer is full.
     pub fn push(&self, line: &[u8]) {
-        let shard = &self.0.shards[super::shard::slot()];
+        let shard = &self.0.shards[crate::shard::slot()];
         let mut p = lock(&shard.0);
         if p.buf.len() + line.len() > self.0.limit {
             p.unreported += 1;

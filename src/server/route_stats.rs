@@ -6,7 +6,7 @@
 //! slots, claimed on first use; statuses past them share a locked list. The
 //! counts of the slots are sharded by writing thread, and summed when read.
 
-use super::shard::{self, SHARDS};
+use crate::shard::{self, SHARDS};
 use std::sync::atomic::{AtomicU16, AtomicU64, Ordering};
 use std::sync::{Mutex, OnceLock};
 
@@ -134,7 +134,7 @@ impl RouteSlot {
 }
 
 /// Requests and latency by route and status. The counts are kept in
-/// [`SHARDS`] copies, one per writing thread (see [`super::shard`]), summed
+/// [`SHARDS`] copies, one per writing thread (see [`crate::shard`]), summed
 /// when read: two worker threads answering the same route do not write the
 /// same cache line.
 #[derive(Debug)]

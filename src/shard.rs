@@ -1,5 +1,6 @@
-//! Shards of what every request writes (counters, log buffers), so that the
-//! runtime's worker threads do not share a cache line for every request.
+//! Shards of what every request writes (counters, log buffers, a network's
+//! idle run states), so that the runtime's worker threads do not share a
+//! cache line, or a lock, for every request.
 //!
 //! A thread takes a slot the first time it asks, round robin, and keeps it:
 //! with no more threads than [`SHARDS`] writing, no two share one. Past
