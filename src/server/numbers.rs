@@ -186,22 +186,7 @@ pub fn read_observation(
 ) -> Result<(), ApiError> {
     scratch.clear();
     scratch.reserve(d);
-    read_vector(text, path, scratch)?;
-    observation_f32(scratch, path, d, out)
-}
-
-/// The numbers of an observation already read (finite), checked to be `d`
-/// and converted to `f32`, appended to `out`.
-///
-/// # Errors
-/// Another count than `d`, or a number beyond the range of `f32`.
-pub fn observation_f32(
-    numbers: &[f64],
-    path: &str,
-    d: usize,
-    out: &mut Vec<f32>,
-) -> Result<(), ApiError> {
-    let n = numbers.len();
+    let n = read_vector(text, path, scratch)?;
     if n != d {
         return Err(ApiError::invalid(
             path,
@@ -209,7 +194,7 @@ pub fn observation_f32(
         ));
     }
     out.reserve(d);
-    for (i, &x) in numbers.iter().enumerate() {
+    for (i, &x) in scratch.iter().enumerate() {
         // Rounding to the nearest f32 is the conversion; overflow is refused.
         #[allow(clippy::cast_possible_truncation)]
         let y = x as f32;

@@ -13,7 +13,7 @@ use super::cache::{TextKey, WeightKey, Weights};
 use super::decision::check_id;
 use super::error::ApiError;
 use super::extract::parse_json;
-use super::numbers::{observation_f32, read_observation};
+use super::numbers::read_observation;
 use super::registry::LoadedModel;
 use super::state::AppState;
 use crate::decision::{decide_into, nesting_depth, Decision, DecisionView};
@@ -83,25 +83,6 @@ struct ObservationRequest<'a> {
     observation: Option<&'a RawValue>,
     #[serde(default, borrow)]
     state: Option<&'a RawValue>,
-    #[serde(default, borrow)]
-    discount: Option<&'a RawValue>,
-    #[serde(default, borrow)]
-    k: Option<&'a RawValue>,
-    #[serde(default)]
-    policies: Option<Vec<String>>,
-    #[serde(default, borrow)]
-    id: Option<&'a RawValue>,
-}
-
-/// A lone decide's body as agents send it: an observation of numbers, and
-/// no `state`. Its numbers are read by the JSON parser in its one pass over
-/// the body (correctly rounded, as [`read_observation`] reads them); a body
-/// this does not take, or that fails, is read again as an
-/// [`ObservationRequest`], whose answer (or error detail) stands.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct PlainObservationRequest<'a> {
-    observation: Vec<f64>,
     #[serde(default, borrow)]
     discount: Option<&'a RawValue>,
     #[serde(default, borrow)]
@@ -316,44 +297,22 @@ fn parse_k(raw: Option<&RawValue>) -> Result<Option<Value>, ApiError> {
 /// 400 for a body that is not JSON; 422 for a bad field (an observation of
 /// the wrong length or with a number that is not finite names the index).
 pub fn decide(state: &AppState, model: &LoadedModel, bytes: &[u8]) -> Result<Vec<u8>, ApiError> {
+    let req: ObservationRequest = model_body(bytes, model)?;
+    if let Some(id) = req.id {
+        check_id(id)?;
+    }
     let lib = model.model();
-    let mut obs = Vec::with_capacity(lib.observation_size());
-    let plain = bytes
-        .trim_ascii_start()
-        .starts_with(b"{")
-        .then(|| serde_json::from_slice::<PlainObservationRequest>(bytes).ok())
-        .flatten();
-    let (discount, k, policies, id) = match plain {
-        Some(req) => {
-            if let Some(id) = req.id {
-                check_id(id)?;
-            }
-            observation_f32(
-                &req.observation,
-                "observation",
-                lib.observation_size(),
-                &mut obs,
-            )?;
-            (req.discount, req.k, req.policies, req.id)
-        }
-        None => {
-            let req: ObservationRequest = model_body(bytes, model)?;
-            if let Some(id) = req.id {
-                check_id(id)?;
-            }
-            observation(
-                model,
-                req.observation,
-                "observation",
-                req.state,
-                &mut Vec::new(),
-                &mut obs,
-            )?;
-            (req.discount, req.k, req.policies, req.id)
-        }
-    };
-    let (k, weights) = spec_weights(state, model, discount, k)?;
-    let rows = subset(lib, policies.as_deref())?;
+    let (mut scratch, mut obs) = (Vec::new(), Vec::with_capacity(lib.observation_size()));
+    observation(
+        model,
+        req.observation,
+        "observation",
+        req.state,
+        &mut scratch,
+        &mut obs,
+    )?;
+    let (k, weights) = spec_weights(state, model, req.discount, req.k)?;
+    let rows = subset(lib, req.policies.as_deref())?;
     let outputs = run(model, &obs, 1)?;
     let mut d = Decision::with_capacity(Order::Post(PostK::saturating(k)), lib.rows().len());
     decide_at(
@@ -368,7 +327,7 @@ pub fn decide(state: &AppState, model: &LoadedModel, bytes: &[u8]) -> Result<Vec
     )?;
     model.decisions().record(d.chosen);
     let mut out = Vec::with_capacity(96 * (d.values.len() + 1));
-    write(model, &outputs, 0, &d, id, &mut out);
+    write(model, &outputs, 0, &d, req.id, &mut out);
     Ok(out)
 }
 

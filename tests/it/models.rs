@@ -582,12 +582,10 @@ async fn bad_manifests_are_refused() {
     assert_eq!(app.get("/v1/libraries/mlp").await.status, 200);
 }
 
-/// A lone decide's body is read in one pass when it is plain (an
-/// observation of numbers and no `state`), and through the field-by-field
-/// reader otherwise (here: `"state": null`, which that reader takes as
-/// absent). Both read the numbers alike, to the decision's last digit:
-/// integers, exponents, negative zero, numbers rounded on their way to f32.
-/// Their errors are the field-by-field reader's.
+/// An observation's numbers are read alike whatever else the body holds
+/// (here: `"state": null`, taken as absent), to the decision's last digit:
+/// integers, exponents, negative zero, numbers rounded on their way to f32;
+/// and its errors name the index at fault.
 #[tokio::test]
 async fn plain_and_detailed_observation_bodies_decide_alike() {
     let app = spawn_models().await;
